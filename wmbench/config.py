@@ -1,0 +1,242 @@
+"""Validated, frozen configuration objects loaded from TOML (conditions, episodes).
+
+Every config serializes to canonical JSON; that JSON (plus upstream artifact keys
+and a schema version) is what an artifact key hashes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from wmbench.errors import WmbenchError
+
+N_LANDMARKS_MAX = 8
+REPO_ROOT = Path(__file__).resolve().parent.parent
+CONFIG_DIR = Path(os.environ.get("WMBENCH_CONFIGS", REPO_ROOT / "configs"))
+
+
+def canonical_json(obj: Any) -> str:
+    """JSON with sorted keys and no whitespace: the byte string artifact keys hash."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_jsonable)
+
+
+def _jsonable(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj):
+        return dataclasses.asdict(obj)
+    if hasattr(obj, "item"):
+        return obj.item()
+    raise TypeError(f"not JSON-serializable: {type(obj).__name__}")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One sensing/odometry condition (SPEC sections 1 and 5). Units SI, angles rad."""
+
+    name: str
+    sig_v: float
+    sig_w: float
+    slip: float
+    gyro_bias: float
+    sig_r: float
+    sig_b: float
+    dropout_len: int
+    dropout_period: int
+    n_landmarks: int
+    sensor_range: float
+
+    def __post_init__(self) -> None:
+        for f in ("sig_v", "sig_w", "sig_r", "sig_b"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0):
+                raise WmbenchError(f"condition {self.name!r}: {f} must be >= 0, got {v}")
+        if not (math.isfinite(self.slip) and 0 < self.slip <= 2):
+            raise WmbenchError(f"condition {self.name!r}: slip must be in (0, 2], got {self.slip}")
+        if not math.isfinite(self.gyro_bias) or abs(self.gyro_bias) > 3:
+            raise WmbenchError(
+                f"condition {self.name!r}: gyro_bias must be in [-3, 3] rad/s, got {self.gyro_bias}"
+            )
+        if not 0 <= self.n_landmarks <= N_LANDMARKS_MAX:
+            raise WmbenchError(
+                f"condition {self.name!r}: n_landmarks must be in 0..{N_LANDMARKS_MAX}, "
+                f"got {self.n_landmarks}"
+            )
+        if self.dropout_len < 0:
+            raise WmbenchError(
+                f"condition {self.name!r}: dropout_len must be >= 0, got {self.dropout_len}"
+            )
+        if self.dropout_period < self.dropout_len + 1:
+            raise WmbenchError(
+                f"condition {self.name!r}: dropout_period must be >= dropout_len + 1 "
+                f"({self.dropout_len + 1}), got {self.dropout_period}"
+            )
+        if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
+            raise WmbenchError(
+                f"condition {self.name!r}: sensor_range must be > 0, got {self.sensor_range}"
+            )
+
+    def params(self) -> dict[str, Any]:
+        """The numeric parameters (everything but the name)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "name"}
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def check_episode(self, n_steps: int) -> None:
+        """Reject an outage that would swallow the whole episode."""
+        if self.dropout_len >= n_steps:
+            raise WmbenchError(
+                f"condition {self.name!r}: dropout_len ({self.dropout_len}) must be shorter "
+                f"than the episode ({n_steps} steps)"
+            )
+
+
+_INT_FIELDS = {"dropout_len", "dropout_period", "n_landmarks"}
+_PARAM_FIELDS = [f.name for f in fields(Condition) if f.name != "name"]
+
+
+def _coerce(name: str, field: str, value: Any) -> float | int:
+    if field not in _PARAM_FIELDS:
+        raise WmbenchError(
+            f"condition {name!r}: unknown field {field!r} (known: {', '.join(_PARAM_FIELDS)})"
+        )
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise WmbenchError(f"condition {name!r}: {field} must be a number, got {value!r}")
+    if field in _INT_FIELDS:
+        if float(value) != int(value):
+            raise WmbenchError(f"condition {name!r}: {field} must be an integer, got {value!r}")
+        return int(value)
+    return float(value)
+
+
+def _fmt(value: float | int) -> str:
+    return f"{value:g}"
+
+
+@dataclass(frozen=True)
+class ConditionTable:
+    """All named conditions and groups of one conditions file, in file order."""
+
+    conditions: dict[str, Condition]
+    groups: dict[str, list[str]]
+    source: str
+
+    def resolve(self, spec: str | list[str]) -> list[Condition]:
+        """Names and groups (comma-separated) -> conditions, de-duplicated, order kept."""
+        items = spec if isinstance(spec, list) else [s for s in spec.split(",")]
+        items = [s.strip() for s in items if s.strip()]
+        if not items:
+            raise WmbenchError("no conditions given")
+        out: dict[str, Condition] = {}
+        for item in items:
+            for c in self._resolve_one(item, depth=0):
+                out.setdefault(c.name, c)
+        return list(out.values())
+
+    def _resolve_one(self, item: str, depth: int) -> list[Condition]:
+        if depth > 8:
+            raise WmbenchError(f"condition group {item!r} nests too deeply (cycle?)")
+        if item in self.groups:
+            return [c for sub in self.groups[item] for c in self._resolve_one(sub, depth + 1)]
+        if item.startswith("sweep:"):
+            axis = item.removeprefix("sweep:")
+            found = [c for n, c in self.conditions.items() if n.split("=")[0] == axis and "=" in n]
+            if not found:
+                raise WmbenchError(f"unknown sweep {axis!r} in {self.source}")
+            return found
+        if item in self.conditions:
+            return [self.conditions[item]]
+        canon = _canonical_sweep_name(item)
+        if canon is not None and canon in self.conditions:
+            return [self.conditions[canon]]
+        raise WmbenchError(
+            f"unknown condition or group {item!r}; known groups: {', '.join(self.groups)}; "
+            f"conditions: {', '.join(self.conditions)}"
+        )
+
+
+def _canonical_sweep_name(item: str) -> str | None:
+    """'sig_r=0.30' and 'gyro_bias=0.0' name the same condition as 'sig_r=0.3', 'gyro_bias=0'."""
+    if item.count("=") != 1:
+        return None
+    axis, value = item.split("=")
+    try:
+        return f"{axis.strip()}={_fmt(float(value))}"
+    except ValueError:
+        return None
+
+
+def load_conditions(path: str | Path | None = None) -> ConditionTable:
+    """Parse and validate a conditions TOML file (default: configs/conditions.toml)."""
+    path = Path(path) if path is not None else CONFIG_DIR / "conditions.toml"
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise WmbenchError(f"conditions file not found: {path}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise WmbenchError(f"malformed TOML in {path}: {e}") from None
+    except OSError as e:
+        raise WmbenchError(f"cannot read {path}: {e}") from None
+    return parse_conditions(raw, source=str(path))
+
+
+def parse_conditions(raw: dict[str, Any], source: str = "<conditions>") -> ConditionTable:
+    """Build a ConditionTable from the parsed TOML mapping."""
+    if not isinstance(raw.get("nominal"), dict):
+        raise WmbenchError(f"{source}: missing [nominal] table")
+    nominal = {k: _coerce("nominal", k, v) for k, v in raw["nominal"].items()}
+    missing = [f for f in _PARAM_FIELDS if f not in nominal]
+    if missing:
+        raise WmbenchError(f"{source}: [nominal] lacks {', '.join(missing)}")
+    conds: dict[str, Condition] = {"nominal": Condition(name="nominal", **nominal)}
+
+    for axis, table in (raw.get("sweep") or {}).items():
+        if not isinstance(table, dict) or axis not in table:
+            raise WmbenchError(f"{source}: [sweep.{axis}] must list values for {axis}")
+        lengths = {len(v) if isinstance(v, list) else -1 for v in table.values()}
+        if len(lengths) != 1 or -1 in lengths:
+            raise WmbenchError(f"{source}: [sweep.{axis}] fields must be lists of equal length")
+        for i in range(len(table[axis])):
+            over = {k: _coerce(f"sweep.{axis}", k, v[i]) for k, v in table.items()}
+            name = f"{axis}={_fmt(over[axis])}"
+            conds[name] = Condition(name=name, **{**nominal, **over})
+
+    for name, table in (raw.get("condition") or {}).items():
+        if not isinstance(table, dict):
+            raise WmbenchError(f"{source}: [condition.{name}] must be a table")
+        over = {k: _coerce(name, k, v) for k, v in table.items()}
+        conds[name] = Condition(name=name, **{**nominal, **over})
+
+    groups: dict[str, list[str]] = {}
+    for gname, members in (raw.get("group") or {}).items():
+        if not isinstance(members, list) or not all(isinstance(m, str) for m in members):
+            raise WmbenchError(f"{source}: group {gname!r} must be a list of names")
+        if gname in conds:
+            raise WmbenchError(f"{source}: group {gname!r} clashes with a condition name")
+        groups[gname] = members
+    table = ConditionTable(conditions=conds, groups=groups, source=source)
+    for gname in groups:  # fail at load time, not at first use
+        table.resolve(gname)
+    return table
+
+
+def parse_int_list(text: str, what: str, lo: int = 1, hi: int | None = None) -> list[int]:
+    """'5,20,80' -> [5, 20, 80] with a clear error for non-numbers and out-of-range values."""
+    out = []
+    for tok in str(text).split(","):
+        tok = tok.strip()
+        try:
+            v = int(tok)
+        except ValueError:
+            raise WmbenchError(f"{what}: expected whole numbers, got {tok!r}") from None
+        if v < lo or (hi is not None and v > hi):
+            rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+            raise WmbenchError(f"{what}: {v} is out of range (must be {rng})")
+        out.append(v)
+    return out

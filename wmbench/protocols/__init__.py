@@ -1,0 +1,1 @@
+"""Evaluation protocols: replay, rollouts, closed loop (batched over runs and observers)."""

@@ -1,0 +1,104 @@
+"""The batched episode loop shared by the expert (simulate) and closed-loop tracking.
+
+Timing conventions (SPEC section 1):
+
+* ``paper`` (default, the authors' order): at step k the plant is at s_k; the
+  controller computes u_k from the previous estimate; u_k is clipped; the
+  odometry of u_k and the measurement taken at s_k go to the observer
+  together; its output e_k is scored against s_k; the plant moves to s_{k+1}.
+* ``causal``: the plant moves first and the measurement is taken at s_{k+1};
+  e_k is scored against s_{k+1}, the state it actually describes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from wmbench.observers.protocol import Observer, ObserverContext
+from wmbench.sim.controllers import make_controller
+from wmbench.sim.geometry import clip_controls, unicycle_step
+from wmbench.sim.noise import World
+from wmbench.sim.reference import Path, lemniscate, start_pose
+from wmbench.sim.sensing import odometry, sense
+
+TIMINGS = ("paper", "causal")
+
+
+@dataclass(frozen=True)
+class Log:
+    """Per-step record of a batch of episodes. B runs, T steps, K landmarks."""
+
+    states: np.ndarray  # (B, T+1, 3) s_0 .. s_T
+    target: np.ndarray  # (B, T, 3) the true state step k's estimate is scored against
+    u_cmd: np.ndarray  # (B, T, 2) clipped command applied to the plant
+    u_odo: np.ndarray  # (B, T, 2) odometry handed to the observer
+    z: np.ndarray  # (B, T, K, 2) range m, bearing rad (zeros where unobserved)
+    mask: np.ndarray  # (B, T, K) bool
+    outage: np.ndarray  # (B, T) bool, inside a sensing-outage window
+    est: np.ndarray | None = None  # (B, T, 3) observer output e_k (closed loop)
+
+
+def run_episodes(world: World, controller: str, timing: str,
+                 observers: Sequence[Observer] | None = None,
+                 progress: Callable[[int], None] | None = None) -> tuple[Log, Path]:
+    """Run B episodes (expert if ``observers`` is None, else closed loop per observer).
+
+    With observers, the world is tiled: run ``j * B + b`` is observer j on world run b,
+    so every observer sees the same noise (common random numbers).
+    """
+    if timing not in TIMINGS:
+        raise ValueError(f"unknown timing {timing!r}")
+    n_obs = 1 if observers is None else len(observers)
+    B0, T = world.batch, world.n_steps
+    tiled = world.take(np.tile(np.arange(B0), n_obs)) if n_obs > 1 else world
+    path = lemniscate(tiled.amplitude, T)
+    ctrl = make_controller(controller, path, tiled.v_cmd, T)
+    B = tiled.batch
+    s = start_pose(path)
+    cstate = ctrl.init(B)
+    outage = tiled.outage()
+    ctx = ObserverContext.from_params(tiled.params)
+    slices = [slice(j * B0, (j + 1) * B0) for j in range(n_obs)]
+    obs_states = None
+    if observers is not None:
+        obs_states = [o.init(s[sl], _ctx_slice(ctx, sl)) for o, sl in zip(observers, slices, strict=True)]
+    est_prev = s.copy()  # at step 0 the controller sees the start pose
+
+    K = tiled.meas_noise.shape[2]
+    states = np.empty((B, T + 1, 3))
+    states[:, 0] = s
+    target = np.empty((B, T, 3))
+    u_cmd = np.empty((B, T, 2))
+    u_odo = np.empty((B, T, 2))
+    z_log = np.empty((B, T, K, 2))
+    m_log = np.empty((B, T, K), dtype=bool)
+    est = np.empty((B, T, 3)) if observers is not None else None
+
+    for k in range(T):
+        pose_seen = s if observers is None else est_prev
+        cstate, u = ctrl.act(cstate, pose_seen, k)
+        u = clip_controls(u)
+        uo = odometry(u, tiled.params, tiled.odo_noise[:, k])
+        s_next = unicycle_step(s, u[:, 0], u[:, 1])
+        s_meas = s if timing == "paper" else s_next
+        z, m = sense(s_meas, tiled.params, tiled.active, outage[:, k], tiled.meas_noise[:, k])
+        if observers is not None:
+            for j, (o, sl) in enumerate(zip(observers, slices, strict=True)):
+                obs_states[j], e = o.step(obs_states[j], uo[sl], z[sl], m[sl])
+                est[sl, k] = e
+            est_prev = est[:, k]
+        states[:, k + 1] = s_next
+        target[:, k] = s_meas
+        u_cmd[:, k], u_odo[:, k], z_log[:, k], m_log[:, k] = u, uo, z, m
+        s = s_next
+        if progress is not None:
+            progress(k)
+    return Log(states, target, u_cmd, u_odo, z_log, m_log, outage, est), path
+
+
+def _ctx_slice(ctx: ObserverContext, sl: slice) -> ObserverContext:
+    return ObserverContext(sig_v=ctx.sig_v[sl], sig_w=ctx.sig_w[sl], sig_r=ctx.sig_r[sl],
+                           sig_b=ctx.sig_b[sl], landmarks=ctx.landmarks, dt=ctx.dt)

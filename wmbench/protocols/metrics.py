@@ -1,0 +1,55 @@
+"""Per-run metrics of replay and closed loop (SPEC section 6). Units in the names."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wmbench.sim.geometry import DT, wrap
+from wmbench.sim.reference import Path, cross_track
+
+RECOVERY_TUBE = 0.25  # m
+DIVERGENCE_CT = 1.0  # m
+
+
+def estimate_errors(est: np.ndarray, target: np.ndarray) -> dict[str, np.ndarray]:
+    """Position and heading RMSE over steps. est, target (B, T, 3) -> each (B,)."""
+    pos = np.linalg.norm(est[..., :2] - target[..., :2], axis=-1)
+    head = wrap(est[..., 2] - target[..., 2])
+    return {"pos_rmse_m": np.sqrt((pos**2).mean(-1)),
+            "head_rmse_rad": np.sqrt((head**2).mean(-1))}
+
+
+def recovery_times(ct: np.ndarray, outage: np.ndarray, dt: float = DT) -> np.ndarray:
+    """Mean time (s) after each outage ends until cross-track is back within the tube.
+
+    ct, outage: (B, T). An outage still unrecovered at the episode end counts the
+    time to the end (censored). NaN for runs with no outage that ends in the episode.
+    """
+    B, T = ct.shape
+    idx = np.arange(T)
+    ok_at = np.where(ct <= RECOVERY_TUBE, idx, T)
+    next_ok = np.minimum.accumulate(ok_at[:, ::-1], axis=1)[:, ::-1]  # first ok index >= k
+    ends = np.zeros_like(outage)
+    ends[:, 1:] = outage[:, :-1] & ~outage[:, 1:]
+    wait = (next_ok - idx) * dt
+    n = ends.sum(1)
+    total = np.where(ends, wait, 0.0).sum(1)
+    return np.where(n > 0, total / np.maximum(n, 1), np.nan)
+
+
+def closedloop_metrics(path: Path, target: np.ndarray, est: np.ndarray, u_cmd: np.ndarray,
+                       outage: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Per-run closed-loop metrics and the per-step cross-track (B, T) m.
+
+    Cross-track is measured at the scored true state of each step (target).
+    """
+    ct = cross_track(path, target[..., :2])
+    metrics = {
+        "ct_rmse_m": np.sqrt((ct**2).mean(-1)),
+        "ct_max_m": ct.max(-1),
+        "effort_rad2_s2": (u_cmd[..., 1] ** 2).mean(-1),
+        "recovery_s": recovery_times(ct, outage),
+        "diverged_frac": (ct > DIVERGENCE_CT).mean(-1),
+        **estimate_errors(est, target),
+    }
+    return metrics, ct

@@ -1,0 +1,33 @@
+"""Replay: run an observer over logged odometry and measurements (SPEC section 6)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from wmbench.observers.protocol import Observer, ObserverContext, State, take_state
+
+
+def run_observer(obs: Observer, pose0: np.ndarray, ctx: ObserverContext, u_odo: np.ndarray,
+                 z: np.ndarray, mask: np.ndarray, keep_after: Sequence[int] = (),
+                 progress: Callable[[int], None] | None = None
+                 ) -> tuple[np.ndarray, dict[int, State]]:
+    """Step ``obs`` over a log. pose0 (B, 3); u_odo (B, T, 2); z (B, T, K, 2); mask (B, T, K).
+
+    Returns the estimates (B, T, 3) and the observer state right after each step in
+    ``keep_after`` (a fork point: the state that has processed step t).
+    """
+    B, T = u_odo.shape[:2]
+    state = obs.init(pose0, ctx)
+    est = np.empty((B, T, 3))
+    keep = set(int(t) for t in keep_after)
+    saved: dict[int, State] = {}
+    all_runs = np.arange(B)
+    for k in range(T):
+        state, est[:, k] = obs.step(state, u_odo[:, k], z[:, k], mask[:, k])
+        if k in keep:
+            saved[k] = take_state(state, all_runs)
+        if progress is not None:
+            progress(k)
+    return est, saved

@@ -1,0 +1,30 @@
+"""Angle wrapping, the unicycle step and actuator limits (SPEC section 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+DT = 0.1  # s
+V_LIMITS = (0.0, 2.5)  # m/s
+OMEGA_LIMITS = (-3.0, 3.0)  # rad/s
+
+
+def wrap(a: np.ndarray) -> np.ndarray:
+    """Wrap angles to (-pi, pi]."""
+    out = np.mod(a + np.pi, 2 * np.pi) - np.pi
+    return np.where(out == -np.pi, np.pi, out)
+
+
+def unicycle_step(s: np.ndarray, v: np.ndarray, omega: np.ndarray, dt: float = DT) -> np.ndarray:
+    """Exact Euler unicycle step. s: (..., 3) (x, y, theta); v, omega: (...). Returns (..., 3)."""
+    x, y, th = s[..., 0], s[..., 1], s[..., 2]
+    return np.stack(
+        [x + v * np.cos(th) * dt, y + v * np.sin(th) * dt, wrap(th + omega * dt)], axis=-1
+    )
+
+
+def clip_controls(u: np.ndarray) -> np.ndarray:
+    """Apply actuator limits to commands u: (..., 2) (v, omega)."""
+    return np.stack(
+        [np.clip(u[..., 0], *V_LIMITS), np.clip(u[..., 1], *OMEGA_LIMITS)], axis=-1
+    )

@@ -1,0 +1,1 @@
+"""Statistics over artifacts, as SQL files that DuckDB runs (``wmbench/stats/sql``)."""

@@ -1,0 +1,25 @@
+-- summary.sql (v1): per observer and condition, every numeric metric column of a
+-- per-run artifact table summarized over seeds: n, mean, sample sd and the
+-- normal-approximation 95% half-width 1.96 sd / sqrt(n). NaN counts as missing.
+-- Parameters: $files (list of Parquet paths), $observers and $conditions (lists,
+-- used only to order the rows as the user listed them).
+WITH runs AS (
+    SELECT * EXCLUDE (artifact) FROM read_parquet($files, union_by_name = true)
+),
+long AS (
+    UNPIVOT runs ON COLUMNS(* EXCLUDE (observer, condition, seed))
+    INTO NAME metric VALUE value
+),
+clean AS (
+    SELECT observer, condition, metric,
+           CASE WHEN isnan(value) THEN NULL ELSE value END AS value
+    FROM long
+)
+SELECT observer, condition, metric,
+       count(value) AS n,
+       avg(value) AS mean,
+       stddev_samp(value) AS sd,
+       1.96 * stddev_samp(value) / sqrt(count(value)) AS ci95
+FROM clean
+GROUP BY observer, condition, metric
+ORDER BY list_position($observers, observer), list_position($conditions, condition), metric
