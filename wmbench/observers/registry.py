@@ -111,6 +111,7 @@ def _resolve_one(name: str, context: Any) -> ObserverSpec:
         if found is not None:
             return found
     if ":" in name:
+        _load_entry(name)  # fail now, before any work is done
         return ObserverSpec(name=name, entry=name, fingerprint={"user_entry": name})
     raise WmbenchError(
         f"unknown observer {name!r}; known: {', '.join(known_names())}; "

@@ -71,8 +71,11 @@ def start_pose(path: Path) -> np.ndarray:
     return np.concatenate([path.xy[:, 0], path.heading[:, :1]], axis=1)
 
 
-def cross_track(path: Path, p: np.ndarray, chunk: int = 32) -> np.ndarray:
-    """Distance from points p (B, T, 2) to each run's closed polyline: (B, T) m."""
+def cross_track_bruteforce(path: Path, p: np.ndarray, chunk: int = 32) -> np.ndarray:
+    """Exact distance from points p (B, T, 2) to each run's closed polyline: (B, T) m.
+
+    O(B T N); kept as the reference for ``cross_track``.
+    """
     a = path.xy[:, None]  # (B, 1, N, 2)
     d = np.roll(path.xy, -1, axis=1)[:, None] - a
     dd = np.maximum((d**2).sum(-1), 1e-18)
@@ -82,4 +85,49 @@ def cross_track(path: Path, p: np.ndarray, chunk: int = 32) -> np.ndarray:
         f = np.clip(((q - a) * d).sum(-1) / dd, 0.0, 1.0)
         r = q - (a + f[..., None] * d)
         out[:, t0 : t0 + chunk] = np.sqrt((r**2).sum(-1).min(-1))
+    return out
+
+
+def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points q (..., 2) to segments a-b (..., 2)."""
+    d = b - a
+    f = np.clip(((q - a) * d).sum(-1) / np.maximum((d**2).sum(-1), 1e-18), 0.0, 1.0)
+    r = q - (a + f[..., None] * d)
+    return np.sqrt((r**2).sum(-1))
+
+
+def cross_track(path: Path, p: np.ndarray, k: int = 8) -> np.ndarray:
+    """Exact distance from points p (B, T, 2) to each run's closed polyline: (B, T) m.
+
+    Runs sharing a path (every closed-loop run does) share one KD-tree over its
+    vertices. Only segments touching the k nearest vertices are measured; that is
+    exact whenever the k-th nearest vertex is farther than sqrt(d^2 + (L/2)^2)
+    (d the best distance found, L the longest segment), because a closer segment
+    must have an endpoint within that radius. Points failing the bound fall back
+    to all segments.
+    """
+    from scipy.spatial import cKDTree
+
+    B, T = p.shape[:2]
+    out = np.empty((B, T))
+    _, inverse = np.unique(path.xy.reshape(B, -1), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    for g in np.unique(inverse):
+        rows = np.flatnonzero(inverse == g)
+        xy = path.xy[rows[0]]
+        n = xy.shape[0]
+        kk = min(k, n)
+        q = p[rows].reshape(-1, 2)
+        dist_v, j = cKDTree(xy).query(q, k=kk)
+        j = j.reshape(len(q), kk)
+        dist_v = dist_v.reshape(len(q), kk)
+        a = np.concatenate([xy[(j - 1) % n], xy[j]], axis=1)  # (P, 2k, 2)
+        b = np.concatenate([xy[j], xy[(j + 1) % n]], axis=1)
+        best = _segment_distance(q[:, None], a, b).min(1)
+        seg_max = np.linalg.norm(np.roll(xy, -1, axis=0) - xy, axis=1).max()
+        unsure = np.flatnonzero(np.sqrt(best**2 + seg_max**2 / 4) >= dist_v[:, -1])
+        if unsure.size:
+            nxt = np.roll(xy, -1, axis=0)
+            best[unsure] = _segment_distance(q[unsure, None], xy[None], nxt[None]).min(1)
+        out[rows] = best.reshape(len(rows), T)
     return out

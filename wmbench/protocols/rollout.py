@@ -1,0 +1,318 @@
+"""Multi-step rollouts from forks of a replay (SPEC section 6), batched over forks and runs.
+
+Fork rule. The observer replays the whole log; after it has processed step ``t``
+(its output ``e_t``) for ``t = warmup, warmup + stride, ...`` its state is kept.
+A fork at ``t`` is used for horizon ``H`` iff ``t + H <= T - 1``: the last
+rollout step, log step ``t + H``, must be inside the log (steps ``0 .. T-1``).
+
+Measured rollout (``measured_rollouts``). Rollout step ``h = 1 .. H`` feeds
+the logged odometry of log step ``t + h``; the logged measurement of that step
+is delivered iff ``h % k == 0`` (``k = None`` means infinity: none is
+delivered), otherwise the observer sees an all-zero ``z`` and an all-False
+mask. The step-``h`` output is scored against the log's ``target[t + h]`` (the
+scored true state of the timing convention). With ``k = 1`` a fork reproduces
+the replay exactly.
+
+Policy-coupled rollout (``policy_rollouts``). A copy of the true plant starts
+from ``s_{t+1}`` (where the logged plant is after step ``t``). At rollout step
+``h`` (log step ``k = t + h``) the time-indexed pure pursuit acts on the
+observer's previous output (``e_t`` from the replay at ``h = 1``) with step
+index ``k``; the command is clipped and advances the plant copy; the observer
+gets the odometry of that command with the run's own odometry noise of step
+``k`` and no measurement. This is the closed loop of ``protocols.episode``
+restarted from the fork with measurements withheld, in either timing
+convention: ``paper`` scores ``e_k`` against the plant before the move
+(``s_k``), ``causal`` against the plant after it (``s_{k+1}``).
+
+Batching. All forks of all runs are stacked fork-major (row ``f * B + b``) and
+stepped in lockstep; forks are sorted by ``t``, so the forks a longer horizon
+may use are a prefix of the rows, and the batch shrinks to that prefix once
+the shorter horizons are done. No per-fork Python loop and no deepcopy: a fork
+is ``take_state`` of the state the replay kept.
+
+Numerical core: numpy only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from wmbench.observers.protocol import Observer, ObserverContext, State, concat_states, take_state
+from wmbench.protocols.replay import run_observer
+from wmbench.sim.controllers import TimeIndexedPurePursuit
+from wmbench.sim.geometry import clip_controls, unicycle_step, wrap
+from wmbench.sim.reference import lemniscate
+from wmbench.sim.sensing import odometry
+
+MODES = ("measured", "policy")
+TIMINGS = ("paper", "causal")
+ODOMETRY_PARAMS = ("slip", "sig_v", "gyro_bias", "sig_w")
+
+Grid = Sequence[tuple[int, int | None]]
+
+
+def fork_steps(n_steps: int, H: int, warmup: int = 10, stride: int = 10) -> np.ndarray:
+    """Fork steps t = warmup, warmup + stride, ... with t + H <= n_steps - 1: (F,) int."""
+    return np.arange(warmup, n_steps - H, stride, dtype=np.int64)
+
+
+def check_grid(n_steps: int, grid: Grid, warmup: int, stride: int) -> None:
+    """Raise ValueError for a horizon without forks, k < 1, warmup < 0 or stride < 1."""
+    if warmup < 0:
+        raise ValueError(f"warm-up must be >= 0, got {warmup}")
+    if stride < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    for H, k in grid:
+        if H < 1:
+            raise ValueError(f"horizon H must be >= 1, got {H}")
+        if k is not None and k < 1:
+            raise ValueError(f"update interval k must be >= 1 or inf, got {k}")
+        if fork_steps(n_steps, H, warmup, stride).size == 0:
+            raise ValueError(f"horizon H={H} does not fit the episode: with {n_steps} steps "
+                             f"and warm-up {warmup}, H must be <= {n_steps - 1 - warmup}")
+
+
+@dataclass(frozen=True)
+class RolloutErrors:
+    """Errors of every fork of every run for one (H, k, mode). B runs, F forks.
+
+    pos_err_m (B, F, H): position error at rollout step h = 1..H (index h - 1), m.
+    head_err_rad (B, F, H): wrapped heading error (estimate - truth), rad.
+    est, truth (B, F, H, 3): the rollout outputs and the states they are scored
+    against, only with ``keep_traces``.
+    """
+
+    H: int
+    k: int | None
+    mode: str
+    forks: np.ndarray  # (F,) fork steps t
+    pos_err_m: np.ndarray
+    head_err_rad: np.ndarray
+    est: np.ndarray | None = None
+    truth: np.ndarray | None = None
+
+    @property
+    def n_forks(self) -> int:
+        return int(self.forks.size)
+
+    def pos_mse(self) -> np.ndarray:
+        """(B, H) mean over forks of the squared position error, m^2."""
+        return (self.pos_err_m**2).mean(axis=1)
+
+    def head_mse(self) -> np.ndarray:
+        """(B, H) mean over forks of the squared heading error, rad^2."""
+        return (self.head_err_rad**2).mean(axis=1)
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """The replay the forks came from and the errors per (H, k) (k None = inf)."""
+
+    replay_est: np.ndarray  # (B, T, 3)
+    errors: dict[tuple[int, int | None], RolloutErrors]
+
+
+@dataclass(frozen=True)
+class PolicyPlant:
+    """What a policy-coupled rollout needs beyond the log. B runs, T steps.
+
+    states (B, T, 3): the logged plant states s_0 .. s_{T-1}.
+    goals (B, T, 2): the time-indexed pure pursuit's goal point per step.
+    v_cmd (B,): the run's commanded speed, m/s.
+    params: the run's slip, sig_v, gyro_bias, sig_w, each (B,).
+    odo_noise (B, T, 2): the run's standard-normal odometry noise.
+    timing: ``paper`` or ``causal`` (see the module docstring).
+    """
+
+    states: np.ndarray
+    goals: np.ndarray
+    v_cmd: np.ndarray
+    params: dict[str, np.ndarray]
+    odo_noise: np.ndarray
+    timing: str = "paper"
+
+    @classmethod
+    def build(cls, states: np.ndarray, amplitude: np.ndarray, v_cmd: np.ndarray,
+              params: dict[str, np.ndarray], odo_noise: np.ndarray,
+              timing: str = "paper") -> PolicyPlant:
+        """From the logged states, the run's path amplitude (B,) m and speed (B,) m/s."""
+        if timing not in TIMINGS:
+            raise ValueError(f"unknown timing {timing!r}")
+        T = states.shape[1]
+        v_cmd = np.asarray(v_cmd, dtype=float)
+        goals = TimeIndexedPurePursuit(lemniscate(amplitude, T), v_cmd, T).goals()
+        return cls(states=states, goals=goals, v_cmd=v_cmd,
+                   params={p: np.asarray(params[p], dtype=float) for p in ODOMETRY_PARAMS},
+                   odo_noise=odo_noise, timing=timing)
+
+
+# ---------------------------------------------------------------------------- forks
+@dataclass
+class _Forks:
+    """Fork-major rows: row f * B + b is run b forked after step forks[f]."""
+
+    forks: np.ndarray  # (F,)
+    B: int
+    run: np.ndarray  # (F * B,) run index
+    t: np.ndarray  # (F * B,) fork step
+
+    @classmethod
+    def make(cls, forks: np.ndarray, B: int) -> _Forks:
+        return cls(forks, B, np.tile(np.arange(B), forks.size), np.repeat(forks, B))
+
+    def rows(self, H: int, T: int) -> int:
+        """Rows usable for horizon H (a prefix, forks being sorted)."""
+        return int((self.forks + H <= T - 1).sum()) * self.B
+
+
+def _replay_forks(obs: Observer, pose0, ctx, u_odo, z, mask, forks: np.ndarray,
+                  progress) -> tuple[np.ndarray, State]:
+    est, saved = run_observer(obs, pose0, ctx, u_odo, z, mask, keep_after=forks,
+                              progress=lambda k: progress())
+    return est, concat_states([saved[int(t)] for t in forks])
+
+
+def _horizon_plan(Hs: list[int], fk: _Forks, T: int) -> tuple[int, list[int]]:
+    """Max horizon and, per rollout step h = 1..Hmax, how many rows are still needed."""
+    Hs = sorted(Hs)
+    need = [fk.rows(min(H for H in Hs if H >= h), T) for h in range(1, Hs[-1] + 1)]
+    return Hs[-1], need
+
+
+class _Collector:
+    """Scatter per-step errors of the lockstep batch into (B, F_H, H) arrays per horizon."""
+
+    def __init__(self, Hs: list[int], fk: _Forks, T: int, keep_traces: bool):
+        self.fk, self.keep = fk, keep_traces
+        self.n_rows = {H: fk.rows(H, T) for H in Hs}
+        B = fk.B
+        self.pos = {H: np.empty((B, n // B, H)) for H, n in self.n_rows.items()}
+        self.head = {H: np.empty((B, n // B, H)) for H, n in self.n_rows.items()}
+        self.est = {H: np.empty((B, n // B, H, 3)) for H, n in self.n_rows.items()} \
+            if keep_traces else {}
+        self.truth = {H: np.empty((B, n // B, H, 3)) for H, n in self.n_rows.items()} \
+            if keep_traces else {}
+
+    def add(self, h: int, est: np.ndarray, truth: np.ndarray) -> None:
+        pos = np.hypot(est[:, 0] - truth[:, 0], est[:, 1] - truth[:, 1])
+        head = wrap(est[:, 2] - truth[:, 2])
+        B = self.fk.B
+        for H, n in self.n_rows.items():
+            if h > H:
+                continue
+            self.pos[H][:, :, h - 1] = pos[:n].reshape(-1, B).T
+            self.head[H][:, :, h - 1] = head[:n].reshape(-1, B).T
+            if self.keep:
+                self.est[H][:, :, h - 1] = est[:n].reshape(-1, B, 3).transpose(1, 0, 2)
+                self.truth[H][:, :, h - 1] = truth[:n].reshape(-1, B, 3).transpose(1, 0, 2)
+
+    def result(self, H: int, k: int | None, mode: str) -> RolloutErrors:
+        F = self.n_rows[H] // self.fk.B
+        return RolloutErrors(H=H, k=k, mode=mode, forks=self.fk.forks[:F].copy(),
+                             pos_err_m=self.pos[H], head_err_rad=self.head[H],
+                             est=self.est.get(H), truth=self.truth.get(H))
+
+
+# ---------------------------------------------------------------------------- measured
+def measured_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
+                      u_odo: np.ndarray, z: np.ndarray, mask: np.ndarray, target: np.ndarray,
+                      grid: Grid, warmup: int = 10, stride: int = 10,
+                      keep_traces: bool = False,
+                      progress: Callable[[int], None] | None = None) -> RolloutResult:
+    """Rollouts with logged odometry and measurements every k-th step, for every (H, k).
+
+    pose0 (B, 3); u_odo (B, T, 2); z (B, T, K, 2); mask (B, T, K); target (B, T, 3).
+    grid: (H, k) pairs, k None for inf. One replay, then for each distinct k all
+    forks of all runs roll forward together for the largest H paired with that k.
+    ``progress()`` is called (no arguments) once per replay step and per rollout step.
+    """
+    B, T = u_odo.shape[:2]
+    grid = list(dict.fromkeys((int(H), None if k is None else int(k)) for H, k in grid))
+    check_grid(T, grid, warmup, stride)
+    tick = progress or (lambda: None)
+    fk = _Forks.make(fork_steps(T, min(H for H, _ in grid), warmup, stride), B)
+    est, state0 = _replay_forks(obs, pose0, ctx, u_odo, z, mask, fk.forks, tick)
+
+    errors: dict[tuple[int, int | None], RolloutErrors] = {}
+    z_none = np.zeros((fk.run.size, *z.shape[2:]))
+    m_none = np.zeros((fk.run.size, mask.shape[2]), dtype=bool)
+    for k in dict.fromkeys(k for _, k in grid):
+        Hs = [H for H, kk in grid if kk == k]
+        H_max, need = _horizon_plan(Hs, fk, T)
+        col = _Collector(Hs, fk, T, keep_traces)
+        n = need[0]
+        state = take_state(state0, np.arange(n))  # a private copy per k
+        for h in range(1, H_max + 1):
+            if need[h - 1] < n:
+                n = need[h - 1]
+                state = take_state(state, np.arange(n))
+            run, idx = fk.run[:n], fk.t[:n] + h
+            if k is not None and h % k == 0:
+                zz, mm = z[run, idx], mask[run, idx]
+            else:
+                zz, mm = z_none[:n], m_none[:n]
+            state, pose = obs.step(state, u_odo[run, idx], zz, mm)
+            col.add(h, pose, target[run, idx])
+            tick()
+        errors |= {(H, k): col.result(H, k, "measured") for H in Hs}
+    return RolloutResult(replay_est=est, errors={g: errors[g] for g in grid})
+
+
+# ---------------------------------------------------------------------------- policy
+def policy_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
+                    u_odo: np.ndarray, z: np.ndarray, mask: np.ndarray, plant: PolicyPlant,
+                    horizons: Sequence[int], warmup: int = 10, stride: int = 10,
+                    keep_traces: bool = False,
+                    progress: Callable[[int], None] | None = None) -> RolloutResult:
+    """Policy-coupled rollouts (no measurements) for every horizon; errors keyed (H, None).
+
+    Log arrays as in ``measured_rollouts``; ``plant`` carries the true states, the
+    controller's goals and the odometry noise. The predicted pose drives the
+    time-indexed pure pursuit, the clipped command moves a copy of the true plant,
+    and the observer gets that command's odometry.
+    """
+    B, T = u_odo.shape[:2]
+    Hs = sorted(dict.fromkeys(int(H) for H in horizons))
+    check_grid(T, [(H, None) for H in Hs], warmup, stride)
+    if plant.timing not in TIMINGS:
+        raise ValueError(f"unknown timing {plant.timing!r}")
+    tick = progress or (lambda: None)
+    fk = _Forks.make(fork_steps(T, Hs[0], warmup, stride), B)
+    est, state0 = _replay_forks(obs, pose0, ctx, u_odo, z, mask, fk.forks, tick)
+
+    H_max, need = _horizon_plan(Hs, fk, T)
+    col = _Collector(Hs, fk, T, keep_traces)
+    n = need[0]
+    run, t = fk.run[:n], fk.t[:n]
+    state = take_state(state0, np.arange(n))
+    s = plant.states[run, t + 1]  # where the logged plant is after step t
+    seen = est[run, t]  # the observer's output e_t, what the controller sees first
+    # goals[r, h] = goal of log step t_r + h (clamped past the log end; never used there)
+    steps = np.minimum(t[:, None] + np.arange(H_max + 1)[None, :], T - 1)
+    goals = plant.goals[run[:, None], steps]
+    params = {p: v[run] for p, v in plant.params.items()}
+    v_cmd = plant.v_cmd[run]
+    z_none = np.zeros((n, *z.shape[2:]))
+    m_none = np.zeros((n, mask.shape[2]), dtype=bool)
+    for h in range(1, H_max + 1):
+        if need[h - 1] < n:
+            n = need[h - 1]
+            state = take_state(state, np.arange(n))
+            run, t, s, seen, goals, v_cmd = run[:n], t[:n], s[:n], seen[:n], goals[:n], v_cmd[:n]
+            params = {p: v[:n] for p, v in params.items()}
+        # The controller's own steering law on goals re-indexed per fork (column h is
+        # log step t + h); act() reads only these goals and v_cmd, not the path.
+        ctrl = TimeIndexedPurePursuit(path=None, v_cmd=v_cmd, n_steps=H_max + 1)
+        _, u = ctrl.act({"goals": goals}, seen, h)
+        u = clip_controls(u)
+        uo = odometry(u, params, plant.odo_noise[run, t + h])
+        s_next = unicycle_step(s, u[:, 0], u[:, 1])
+        state, seen = obs.step(state, uo, z_none[:n], m_none[:n])
+        col.add(h, seen, s if plant.timing == "paper" else s_next)
+        s = s_next
+        tick()
+    return RolloutResult(replay_est=est, errors={(H, None): col.result(H, None, "policy")
+                                                 for H in Hs})

@@ -1,0 +1,214 @@
+"""The metric catalog: score name -> the artifact units that supply it and how seeds aggregate.
+
+Every score is "lower is better" and is reduced to one number per (observer,
+condition) from per-seed rows by one of two aggregations (scores.sql):
+
+* ``mean``: the mean over seeds of a per-run value (replay, closed loop);
+* ``rms``: the square root of the n_forks-weighted mean of an MSE column, i.e. the
+  RMSE over all forks of all seeds (rollouts); for the ``*mean`` rollout variants
+  this is taken per step h and then averaged over h = 1..H.
+
+Fixed names are in ``FIXED``; rollout names follow the pattern of
+``wmbench.runs.rollout.parse_rollout_metric`` (``rollout_pos_H20_kinf``,
+``rollout_head_H20_k5``, ``rollout_posmean_H20_k5``, ``policy_pos_H20``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from wmbench.errors import WmbenchError
+
+ROLLOUT_QUANTITIES = {  # quantity -> (MSE column, first step averaged: None = H only)
+    "pos": ("pos_mse_m2", None),
+    "head": ("head_mse_rad2", None),
+    "posmean": ("pos_mse_m2", 1),
+    "headmean": ("head_mse_rad2", 1),
+}
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One score: where its per-seed values live and how they aggregate over seeds."""
+
+    name: str
+    source: str  # artifact kind: "replay" | "closedloop" | "rollout"
+    column: str  # column of that artifact
+    agg: str  # "mean" | "rms"
+    unit: str
+    description: str
+    H: int | None = None  # rollouts only
+    k: int | None = None  # measurement-update interval; None = inf (no measurements)
+    mode: str | None = None  # "measured" | "policy"
+    h_from: int | None = None  # rollouts: first step h averaged (H for the step-H score)
+
+    @property
+    def sql_file(self) -> str:
+        return "seed_values_rollout" if self.source == "rollout" else "seed_values_run"
+
+    def sql_params(self, files: Sequence[str], observers: Sequence[str],
+                   conditions: Sequence[str]) -> dict:
+        """The parameters of this metric's seed_values_*.sql."""
+        p = {"metric": self.name, "files": list(files), "column": self.column,
+             "observers": list(observers), "conditions": list(conditions)}
+        if self.source == "rollout":
+            p |= {"mode": self.mode, "H": self.H, "h_from": self.h_from,
+                  "k": math.inf if self.k is None else float(self.k)}
+        else:
+            p["agg"] = self.agg
+        return p
+
+    def identity(self) -> dict:
+        return {"name": self.name, "source": self.source, "column": self.column,
+                "agg": self.agg, "H": self.H, "k": self.k, "mode": self.mode,
+                "h_from": self.h_from}
+
+
+def _fixed(name, source, column, unit, description) -> Metric:
+    return Metric(name, source, column, "mean", unit, description)
+
+
+FIXED: dict[str, Metric] = {m.name: m for m in [
+    _fixed("replay_pos", "replay", "pos_rmse_m", "m",
+           "replay position RMSE over all steps (mean over seeds)"),
+    _fixed("replay_head", "replay", "head_rmse_rad", "rad",
+           "replay heading RMSE over all steps (mean over seeds)"),
+    _fixed("closedloop_ct", "closedloop", "ct_rmse_m", "m",
+           "closed-loop cross-track RMSE (mean over seeds)"),
+    _fixed("closedloop_ctmax", "closedloop", "ct_max_m", "m",
+           "closed-loop maximum cross-track error"),
+    _fixed("closedloop_diverged", "closedloop", "diverged_frac", "1",
+           "closed-loop share of steps with cross-track above 1 m"),
+    _fixed("closedloop_effort", "closedloop", "effort_rad2_s2", "rad2/s2",
+           "closed-loop control effort (mean squared omega command)"),
+    _fixed("closedloop_recovery", "closedloop", "recovery_s", "s",
+           "closed-loop recovery time after outages (runs without one are skipped)"),
+    _fixed("closedloop_pos", "closedloop", "pos_rmse_m", "m",
+           "closed-loop estimate position RMSE"),
+    _fixed("closedloop_head", "closedloop", "head_rmse_rad", "rad",
+           "closed-loop estimate heading RMSE"),
+]}
+
+# Names shown by --list-metrics as examples of the rollout patterns (the paper's grid).
+ROLLOUT_EXAMPLES = (
+    [f"rollout_pos_H20_k{k}" for k in ("1", "2", "5", "10", "20", "inf")]
+    + [f"rollout_pos_H{H}_k{k}" for H in (5, 80) for k in ("1", "5", "20", "inf")]
+    + ["rollout_head_H20_kinf", "rollout_posmean_H20_kinf", "rollout_headmean_H20_kinf",
+       "policy_pos_H20"]
+)
+
+_ROLLOUT_RE = re.compile(r"^rollout_([a-z]+)_H(\d+)_k(\d+|inf)$")
+_POLICY_RE = re.compile(r"^policy_([a-z]+)_H(\d+)$")
+
+
+def _parse_rollout_local(name: str) -> tuple[str, int, int | None, str] | None:
+    """Fallback grammar (same names as wmbench.runs.rollout) when that module is absent."""
+    if m := _ROLLOUT_RE.match(name):
+        q, H, k = m.group(1), int(m.group(2)), m.group(3)
+        return q, H, None if k == "inf" else int(k), "measured"
+    if m := _POLICY_RE.match(name):
+        return m.group(1), int(m.group(2)), None, "policy"
+    return None
+
+
+def parse_rollout(name: str) -> tuple[str, int, int | None, str] | None:
+    """(quantity, H, k, mode) for a rollout metric name, None if it is not one."""
+    if not (name.startswith("rollout_") or name.startswith("policy_")):
+        return None
+    try:
+        from wmbench.runs.rollout import parse_rollout_metric
+    except ImportError:
+        return _parse_rollout_local(name)
+    try:
+        return tuple(parse_rollout_metric(name))  # type: ignore[return-value]
+    except (WmbenchError, ValueError):
+        return None
+
+
+def get_metric(name: str) -> Metric:
+    """Resolve a score name (fixed or rollout pattern); unknown -> WmbenchError."""
+    name = name.strip()
+    if name in FIXED:
+        return FIXED[name]
+    parsed = parse_rollout(name)
+    if parsed is not None:
+        q, H, k, mode = parsed
+        if q not in ROLLOUT_QUANTITIES:
+            raise WmbenchError(f"metric {name!r}: unknown rollout quantity {q!r} "
+                               f"(known: {', '.join(ROLLOUT_QUANTITIES)})")
+        if not (1 <= int(H) <= 100_000):
+            raise WmbenchError(f"metric {name!r}: horizon must be >= 1")
+        if k is not None and (isinstance(k, float) and math.isinf(k)):
+            k = None
+        if k is not None and int(k) < 1:
+            raise WmbenchError(f"metric {name!r}: update interval k must be >= 1 or inf")
+        col, h_from = ROLLOUT_QUANTITIES[q]
+        what = ("policy-coupled" if mode == "policy" else
+                "measurement-free" if k is None else f"k={k}")
+        return Metric(name, "rollout", col, "rms", "rad" if "head" in q else "m",
+                      f"{what} rollout {'heading' if 'head' in q else 'position'} RMSE "
+                      + (f"averaged over h=1..{H}" if h_from else f"at step H={H}"),
+                      H=int(H), k=None if k is None else int(k), mode=mode,
+                      h_from=int(H) if h_from is None else h_from)
+    raise WmbenchError(f"unknown metric {name!r}; known: {', '.join(FIXED)}, and rollout "
+                       "scores such as rollout_pos_H20_kinf, rollout_head_H20_k5, "
+                       "rollout_posmean_H20_k5, policy_pos_H20 (wmbench rank --list-metrics)")
+
+
+def split_names(values: Sequence[str] | None) -> list[str]:
+    """['a,b', 'c'] -> ['a', 'b', 'c'] (order kept, duplicates dropped)."""
+    out: list[str] = []
+    for v in values or []:
+        for s in v.split(","):
+            if s.strip() and s.strip() not in out:
+                out.append(s.strip())
+    return out
+
+
+def list_metrics() -> list[Metric]:
+    """Fixed metrics and examples of the rollout patterns, for --list-metrics."""
+    return list(FIXED.values()) + [get_metric(n) for n in ROLLOUT_EXAMPLES]
+
+
+# ---------------------------------------------------------------------------- units
+@dataclass(frozen=True)
+class Need:
+    """One artifact unit a metric needs: which observer and condition it holds."""
+
+    observer: str
+    condition: str
+    unit: object  # wmbench.runs.Unit
+    traj: object | None = None  # the trajectories unit it reads (replay, rollout)
+
+
+def metric_needs(m: Metric, specs: Sequence, conds: Sequence, n_seeds: int, ep,
+                 warmup: int = 10, stride: int = 10) -> list[Need]:
+    """The units supplying ``m`` for every (observer spec, condition), observer-major."""
+    from wmbench.runs import closedloop_unit, replay_unit, trajectory_unit
+
+    out = []
+    for s in specs:
+        for c in conds:
+            if m.source == "closedloop":
+                out.append(Need(s.name, c.name, closedloop_unit(s, c, n_seeds, ep)))
+                continue
+            traj = trajectory_unit(c, n_seeds, ep)
+            if m.source == "replay":
+                out.append(Need(s.name, c.name, replay_unit(s, traj), traj))
+            else:
+                rollout_unit = _rollout_module().rollout_unit
+                out.append(Need(s.name, c.name, rollout_unit(
+                    s, traj, H=m.H, k=m.k, mode=m.mode, warmup=warmup, stride=stride), traj))
+    return out
+
+
+def _rollout_module():
+    try:
+        from wmbench.runs import rollout
+    except ImportError:
+        raise WmbenchError("rollout metrics need wmbench.runs.rollout, which this checkout "
+                           "does not have yet") from None
+    return rollout
