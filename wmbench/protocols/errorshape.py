@@ -1,0 +1,81 @@
+"""The error-shape experiment (SPEC section 6): equal position RMSE, unequal tracking.
+
+A shadow plant with nominal dynamics (no noise) is driven by pure pursuit that
+sees the true pose plus a prescribed estimation error. Five error sequences
+share the same position RMSE; one is a pure heading bias with zero position
+error; a zero-error run is the reference. Position errors are applied along
+the robot's lateral (body-y) axis, the direction pure pursuit steers on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wmbench.sim.controllers import PurePursuit
+from wmbench.sim.geometry import clip_controls, unicycle_step, wrap
+from wmbench.sim.noise import EVAL_AMPLITUDE, EVAL_SPEED
+from wmbench.sim.reference import cross_track, lemniscate, start_pose
+
+SHAPES = ("none", "hf_oscillation", "slow_oscillation", "constant_offset", "growing_drift",
+          "post_outage_displacement", "heading_bias")
+
+
+def error_sequences(n_steps: int, pos_rmse: float, heading_bias: float, outage_len: int,
+                    outage_period: int, persist: int, hf_period: int,
+                    slow_period: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lateral position error (S, T) m and heading error (S, T) rad for each of SHAPES.
+
+    Every position-error shape is scaled so that its RMSE over the episode is exactly
+    ``pos_rmse``. post_outage_displacement: a constant displacement that appears when
+    each outage window (phase 0) ends and persists for ``persist`` steps.
+    """
+    k = np.arange(n_steps)
+    raw = {
+        "none": np.zeros(n_steps),
+        "hf_oscillation": np.sin(2 * np.pi * k / hf_period + np.pi / 4),
+        "slow_oscillation": np.sin(2 * np.pi * k / slow_period),
+        "constant_offset": np.ones(n_steps),
+        "growing_drift": k / (n_steps - 1),
+        "post_outage_displacement": ((k % outage_period) >= outage_len)
+        & ((k % outage_period) < outage_len + persist),
+        "heading_bias": np.zeros(n_steps),
+    }
+    lat = np.zeros((len(SHAPES), n_steps))
+    head = np.zeros((len(SHAPES), n_steps))
+    for i, name in enumerate(SHAPES):
+        e = raw[name].astype(float)
+        rms = np.sqrt((e**2).mean())
+        lat[i] = e * (pos_rmse / rms) if rms > 0 else 0.0
+    head[SHAPES.index("heading_bias")] = heading_bias
+    return lat, head
+
+
+def run_error_shapes(n_steps: int = 220, pos_rmse: float = 0.30, heading_bias: float = 0.1,
+                     outage_len: int = 14, outage_period: int = 45, persist: int = 20,
+                     hf_period: int = 4, slow_period: int = 110) -> dict[str, np.ndarray]:
+    """Shadow-plant rollouts, one per shape (batched). Returns per-shape metrics and traces."""
+    lat, head = error_sequences(n_steps, pos_rmse, heading_bias, outage_len, outage_period,
+                                persist, hf_period, slow_period)
+    S = len(SHAPES)
+    path = lemniscate(np.full(S, EVAL_AMPLITUDE), n_steps)
+    ctrl = PurePursuit(path, np.full(S, EVAL_SPEED))
+    cstate = ctrl.init(S)
+    s = start_pose(path)
+    states = np.empty((S, n_steps, 3))
+    seen = np.empty((S, n_steps, 3))
+    for k in range(n_steps):
+        th = s[:, 2]
+        pose = np.stack([s[:, 0] - np.sin(th) * lat[:, k], s[:, 1] + np.cos(th) * lat[:, k],
+                         wrap(th + head[:, k])], axis=-1)
+        cstate, u = ctrl.act(cstate, pose, k)
+        u = clip_controls(u)
+        states[:, k], seen[:, k] = s, pose
+        s = unicycle_step(s, u[:, 0], u[:, 1])
+    ct = cross_track(path, states[..., :2])
+    pos_err = np.linalg.norm(seen[..., :2] - states[..., :2], axis=-1)
+    return {
+        "shape": np.array(SHAPES), "ct_rmse_m": np.sqrt((ct**2).mean(1)), "ct_max_m": ct.max(1),
+        "pos_rmse_m": np.sqrt((pos_err**2).mean(1)),
+        "head_rmse_rad": np.sqrt((wrap(seen[..., 2] - states[..., 2]) ** 2).mean(1)),
+        "states": states, "seen": seen, "ct": ct, "lat_err": lat,
+    }
