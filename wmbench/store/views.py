@@ -35,6 +35,7 @@ def connect(store: Store) -> duckdb.DuckDBPyConnection:
         "rows": [m.get("rows") for m in manifests],
         "wall_s": [m.get("wall_s") for m in manifests],
         "config": [json.dumps(m.get("config"), sort_keys=True) for m in manifests],
+        "inputs": [json.dumps(m.get("inputs") or {}, sort_keys=True) for m in manifests],
     })
     con.register("artifacts", cat)
     return con
