@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
 from wmbench.cli.common import Json, cli_command, emit_json, fmt, get_store, stdout
+from wmbench.errors import WmbenchError
 
 artifacts_app = typer.Typer(help="List and inspect stored artifacts.", no_args_is_help=True)
 
@@ -64,19 +67,27 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     @cli_command
-    def sql(query: Annotated[str, typer.Argument(help="SQL; each artifact kind is a view.")],
+    def sql(query: Annotated[str | None, typer.Argument(
+                help="SQL; each artifact kind is a view.")] = None,
+            file: Annotated[Path | None, typer.Option(
+                "--file", "-f", help="Read the SQL from a file ('-' for stdin).")] = None,
             json: Json = False, csv: Annotated[bool, typer.Option("--csv")] = False,
             limit: Annotated[int, typer.Option("--limit", help="Rows to print.")] = 50) -> None:
         """Query the artifacts with DuckDB: views trajectories, replay, closedloop, ... ."""
         from wmbench.store.views import query as run_query
 
+        if (query is None) == (file is None):
+            raise WmbenchError("give the SQL either as an argument or with --file, not both")
+        if file is not None:
+            try:
+                query = sys.stdin.read() if str(file) == "-" else file.read_text()
+            except OSError as e:
+                raise WmbenchError(f"cannot read {file}: {e}") from None
         res = run_query(get_store(), query)
         rows = res.to_pylist()
         if json:
             return emit_json(rows)
         if csv:
-            import sys
-
             import pyarrow.csv as pacsv
 
             pacsv.write_csv(res, sys.stdout.buffer)
