@@ -8,8 +8,17 @@ import typer
 from rich.table import Table
 
 from wmbench.cli.common import (
-    DryRun, Force, Json, Quiet, cli_command, emit_json, fmt, get_store, report_statuses,
-    statuses_json, stdout,
+    DryRun,
+    Force,
+    Json,
+    Quiet,
+    cli_command,
+    emit_json,
+    fmt,
+    get_store,
+    report_statuses,
+    statuses_json,
+    stdout,
 )
 
 
