@@ -138,10 +138,13 @@ class PolicyPlant:
     def build(cls, states: np.ndarray, amplitude: np.ndarray, v_cmd: np.ndarray,
               params: dict[str, np.ndarray], odo_noise: np.ndarray,
               timing: str = "paper") -> PolicyPlant:
-        """From the logged states, the run's path amplitude (B,) m and speed (B,) m/s."""
+        """From the logged states (B, >= T, 3), the run's path amplitude (B,) m and speed
+        (B,) m/s; T is the episode length, that of ``odo_noise``."""
         if timing not in TIMINGS:
             raise ValueError(f"unknown timing {timing!r}")
-        T = states.shape[1]
+        T = odo_noise.shape[1]
+        if states.shape[1] < T:
+            raise ValueError(f"need the states s_0 .. s_{T - 1}, got {states.shape[1]}")
         v_cmd = np.asarray(v_cmd, dtype=float)
         goals = TimeIndexedPurePursuit(lemniscate(amplitude, T), v_cmd, T).goals()
         return cls(states=states, goals=goals, v_cmd=v_cmd,
@@ -221,7 +224,7 @@ def measured_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
                       u_odo: np.ndarray, z: np.ndarray, mask: np.ndarray, target: np.ndarray,
                       grid: Grid, warmup: int = 10, stride: int = 10,
                       keep_traces: bool = False,
-                      progress: Callable[[int], None] | None = None) -> RolloutResult:
+                      progress: Callable[[], None] | None = None) -> RolloutResult:
     """Rollouts with logged odometry and measurements every k-th step, for every (H, k).
 
     pose0 (B, 3); u_odo (B, T, 2); z (B, T, K, 2); mask (B, T, K); target (B, T, 3).
@@ -266,7 +269,7 @@ def policy_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
                     u_odo: np.ndarray, z: np.ndarray, mask: np.ndarray, plant: PolicyPlant,
                     horizons: Sequence[int], warmup: int = 10, stride: int = 10,
                     keep_traces: bool = False,
-                    progress: Callable[[int], None] | None = None) -> RolloutResult:
+                    progress: Callable[[], None] | None = None) -> RolloutResult:
     """Policy-coupled rollouts (no measurements) for every horizon; errors keyed (H, None).
 
     Log arrays as in ``measured_rollouts``; ``plant`` carries the true states, the
