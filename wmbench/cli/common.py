@@ -154,3 +154,35 @@ def report_statuses(statuses, quiet: bool) -> None:
 def statuses_json(statuses) -> list[dict[str, Any]]:
     return [{"kind": s.unit.kind, "key": s.unit.key, "unit": s.unit.label, "status": s.status}
             for s in statuses]
+
+
+def resolve_eval(conditions: str, conditions_file, seeds: int, steps: int, timing: str,
+                 controller: str):
+    """Validated (conditions, seeds, episode settings) from the common evaluation options."""
+    from wmbench.config import load_conditions
+    from wmbench.runs import EpisodeSettings, check_seeds
+
+    conds = load_conditions(conditions_file).resolve(conditions)
+    ep = EpisodeSettings(n_steps=steps, timing=timing, controller=controller)
+    return conds, check_seeds(seeds), ep
+
+
+def dry_statuses(store, units, force, also=()):
+    """What a run would do with each unit, without computing anything."""
+    from wmbench.runs import UnitStatus
+
+    out = []
+    for u in units:
+        present = all(store.exists(k, u.key) for k in (u.kind, *also))
+        out.append(UnitStatus(u, "forced" if (present and force) else
+                              ("cached" if present else "missing")))
+    return out
+
+
+def print_dry(statuses, as_json: bool) -> None:
+    if as_json:
+        emit_json({"dry_run": True, "artifacts": statuses_json(statuses)})
+        return
+    stdout.print(status_table(statuses, "dry run: nothing computed"))
+    todo = sum(s.status != "cached" for s in statuses)
+    stdout.print(f"{todo} unit(s) would be computed, {len(statuses) - todo} are cached.")

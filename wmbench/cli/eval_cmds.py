@@ -20,10 +20,13 @@ from wmbench.cli.common import (
     Steps,
     Timing,
     cli_command,
+    dry_statuses,
     emit_json,
     fmt,
     get_store,
+    print_dry,
     report_statuses,
+    resolve_eval,
     status_table,
     statuses_json,
     stdout,
@@ -37,36 +40,6 @@ CLOSEDLOOP_COLS = [("ct_rmse_m", "ct RMSE m"), ("ct_max_m", "ct max m"),
                    ("effort_rad2_s2", "effort"), ("pos_rmse_m", "est pos m"),
                    ("head_rmse_rad", "est head rad")]
 REPLAY_COLS = [("pos_rmse_m", "pos RMSE m"), ("head_rmse_rad", "head RMSE rad")]
-
-
-def _resolve(conditions: str, conditions_file, seeds: int, steps: int, timing: str,
-             controller: str):
-    from wmbench.config import load_conditions
-    from wmbench.runs import EpisodeSettings, check_seeds
-
-    conds = load_conditions(conditions_file).resolve(conditions)
-    ep = EpisodeSettings(n_steps=steps, timing=timing, controller=controller)
-    return conds, check_seeds(seeds), ep
-
-
-def _dry(store, units, force, also=()):
-    from wmbench.runs import UnitStatus
-
-    out = []
-    for u in units:
-        present = all(store.exists(k, u.key) for k in (u.kind, *also))
-        out.append(UnitStatus(u, "forced" if (present and force) else
-                              ("cached" if present else "missing")))
-    return out
-
-
-def _print_dry(statuses, as_json: bool) -> None:
-    if as_json:
-        emit_json({"dry_run": True, "artifacts": statuses_json(statuses)})
-        return
-    stdout.print(status_table(statuses, "dry run: nothing computed"))
-    todo = sum(s.status != "cached" for s in statuses)
-    stdout.print(f"{todo} unit(s) would be computed, {len(statuses) - todo} are cached.")
 
 
 def _summary(store, statuses, observers, conds, cols, title, as_json):
@@ -110,11 +83,11 @@ def register(app: typer.Typer) -> None:
         """Log expert trajectories (true-pose controller) per condition and seed."""
         from wmbench.runs import ensure_trajectories, trajectory_unit
 
-        conds, seeds, ep = _resolve(conditions, conditions_file, seeds, steps, timing, controller)
+        conds, seeds, ep = resolve_eval(conditions, conditions_file, seeds, steps, timing, controller)
         store = get_store()
         units = [trajectory_unit(c, seeds, ep) for c in conds]
         if dry_run:
-            return _print_dry(_dry(store, units, force), json)
+            return print_dry(dry_statuses(store, units, force), json)
         st = ensure_trajectories(store, units, force, RichReporter(quiet or json))
         if json:
             return emit_json({"artifacts": statuses_json(st)})
@@ -133,14 +106,14 @@ def register(app: typer.Typer) -> None:
         from wmbench.observers import registry
         from wmbench.runs import ensure_replay, ensure_trajectories, replay_unit, trajectory_unit
 
-        conds, seeds, ep = _resolve(conditions, conditions_file, seeds, steps, timing, controller)
+        conds, seeds, ep = resolve_eval(conditions, conditions_file, seeds, steps, timing, controller)
         store = get_store()
         specs = registry.resolve(observers, context=store)
         trajs = [trajectory_unit(c, seeds, ep) for c in conds]
         rep = RichReporter(quiet or json)
         if dry_run:
             units = [replay_unit(s, t) for s in specs for t in trajs]
-            return _print_dry(_dry(store, trajs, False) + _dry(store, units, force,
+            return print_dry(dry_statuses(store, trajs, False) + dry_statuses(store, units, force,
                                                                 ("replay_steps",)), json)
         tst = ensure_trajectories(store, trajs, False, rep)
         if any(s.status == "computed" for s in tst):
@@ -165,13 +138,13 @@ def register(app: typer.Typer) -> None:
         from wmbench.observers import registry
         from wmbench.runs import closedloop_unit, ensure_closedloop
 
-        conds, seeds, ep = _resolve(conditions, conditions_file, seeds, steps, timing, controller)
+        conds, seeds, ep = resolve_eval(conditions, conditions_file, seeds, steps, timing, controller)
         store = get_store()
         specs = registry.resolve(observers, context=store)
         if dry_run:
             units = [closedloop_unit(s, c, seeds, ep) for s in specs for c in conds]
             also = ("closedloop_steps",) if traces else ()
-            return _print_dry(_dry(store, units, force, also), json)
+            return print_dry(dry_statuses(store, units, force, also), json)
         st = ensure_closedloop(store, specs, conds, seeds, ep, force, traces,
                                RichReporter(quiet or json))
         report_statuses(st, quiet or json)

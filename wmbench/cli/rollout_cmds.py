@@ -70,7 +70,7 @@ def register(app: typer.Typer) -> None:
 
         Measured (logged odometry, logged measurements every k-th step) or policy-coupled (the prediction drives the time-indexed pure pursuit); see docs/rollouts.md.
         """
-        from wmbench.cli.eval_cmds import _dry, _print_dry, _resolve
+        from wmbench.cli.common import dry_statuses, print_dry, resolve_eval
         from wmbench.errors import WmbenchError
         from wmbench.observers import registry
         from wmbench.protocols.rollout import MODES
@@ -87,7 +87,7 @@ def register(app: typer.Typer) -> None:
             raise WmbenchError(f"--mode must be one of {', '.join(MODES)}, got {mode!r}")
         if stride < 1:
             raise WmbenchError(f"--stride must be >= 1, got {stride}")
-        conds, seeds, ep = _resolve(conditions, conditions_file, seeds, steps, timing, controller)
+        conds, seeds, ep = resolve_eval(conditions, conditions_file, seeds, steps, timing, controller)
         horizons = parse_horizons(H, ep.n_steps, warmup)
         intervals = parse_intervals(k)
         if mode == "policy" and intervals != [None]:
@@ -101,7 +101,7 @@ def register(app: typer.Typer) -> None:
         if dry_run:
             units = [rollout_unit(s, t, H=h, k=kk, mode=mode, warmup=warmup, stride=stride)
                      for s in specs for t in trajs for h, kk in grid]
-            return _print_dry(_dry(store, trajs, False) + _dry(store, units, force), json)
+            return print_dry(dry_statuses(store, trajs, False) + dry_statuses(store, units, force), json)
         if mode == "policy" and ep.controller != "pure_pursuit_time":
             rep.note("note: policy rollouts drive the time-indexed pure pursuit; the paper also "
                      "generates the trajectories with it (--controller pure_pursuit_time)")

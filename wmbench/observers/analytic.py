@@ -61,29 +61,29 @@ class EKF:
 
     @staticmethod
     def update(state: State, z: np.ndarray, mask: np.ndarray) -> State:
-        pose, P = state["pose"], state["P"]
+        pose, P = state["pose"].copy(), state["P"].copy()
         lm, R = state["landmarks"], state["R"]
         eye = np.eye(3)
         for i in np.flatnonzero(mask.any(axis=0)):  # landmarks no run sees are skipped
-            m = mask[:, i]
-            dx, dy = lm[:, i, 0] - pose[:, 0], lm[:, i, 1] - pose[:, 1]
+            rows = np.flatnonzero(mask[:, i])  # only the runs that observe landmark i
+            p, Pr, Rr = pose[rows], P[rows], R[rows]
+            dx, dy = lm[rows, i, 0] - p[:, 0], lm[rows, i, 1] - p[:, 1]
             q = np.maximum(dx**2 + dy**2, 1e-12)
             r = np.sqrt(q)
-            H = np.zeros((pose.shape[0], 2, 3))
+            H = np.zeros((rows.size, 2, 3))
             H[:, 0, 0], H[:, 0, 1] = -dx / r, -dy / r
             H[:, 1, 0], H[:, 1, 1], H[:, 1, 2] = dy / q, -dx / q, -1.0
-            innov = np.stack([z[:, i, 0] - r,
-                              wrap(z[:, i, 1] - (np.arctan2(dy, dx) - pose[:, 2]))], axis=-1)
-            PHt = P @ H.transpose(0, 2, 1)  # (B, 3, 2)
+            innov = np.stack([z[rows, i, 0] - r,
+                              wrap(z[rows, i, 1] - (np.arctan2(dy, dx) - p[:, 2]))], axis=-1)
+            PHt = Pr @ H.transpose(0, 2, 1)  # (n, 3, 2)
             S = H @ PHt
-            S[:, 0, 0] += R[:, 0]
-            S[:, 1, 1] += R[:, 1]
-            Kg = PHt @ np.linalg.inv(S)  # (B, 3, 2)
-            dpose = (Kg @ innov[..., None])[..., 0]
-            upd = pose + dpose
+            S[:, 0, 0] += Rr[:, 0]
+            S[:, 1, 1] += Rr[:, 1]
+            Kg = PHt @ np.linalg.inv(S)  # (n, 3, 2)
+            upd = p + (Kg @ innov[..., None])[..., 0]
             upd[:, 2] = wrap(upd[:, 2])
-            pose = np.where(m[:, None], upd, pose)
-            P = np.where(m[:, None, None], (eye - Kg @ H) @ P, P)
+            pose[rows] = upd
+            P[rows] = (eye - Kg @ H) @ Pr
         return {**state, "pose": pose, "P": P}
 
     def step(self, state, u_odo, z, mask):

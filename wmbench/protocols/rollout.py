@@ -42,7 +42,7 @@ import numpy as np
 
 from wmbench.observers.protocol import Observer, ObserverContext, State, concat_states, take_state
 from wmbench.protocols.replay import run_observer
-from wmbench.sim.controllers import TimeIndexedPurePursuit
+from wmbench.sim.controllers import TimeIndexedPurePursuit, steer
 from wmbench.sim.geometry import clip_controls, unicycle_step, wrap
 from wmbench.sim.reference import lemniscate
 from wmbench.sim.sensing import odometry
@@ -306,11 +306,8 @@ def policy_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
             state = take_state(state, np.arange(n))
             run, t, s, seen, goals, v_cmd = run[:n], t[:n], s[:n], seen[:n], goals[:n], v_cmd[:n]
             params = {p: v[:n] for p, v in params.items()}
-        # The controller's own steering law on goals re-indexed per fork (column h is
-        # log step t + h); act() reads only these goals and v_cmd, not the path.
-        ctrl = TimeIndexedPurePursuit(path=None, v_cmd=v_cmd, n_steps=H_max + 1)
-        _, u = ctrl.act({"goals": goals}, seen, h)
-        u = clip_controls(u)
+        # The time-indexed pure pursuit's steering law on its goal for log step t + h.
+        u = clip_controls(steer(seen, goals[:, h], v_cmd))
         uo = odometry(u, params, plant.odo_noise[run, t + h])
         s_next = unicycle_step(s, u[:, 0], u[:, 1])
         state, seen = obs.step(state, uo, z_none[:n], m_none[:n])

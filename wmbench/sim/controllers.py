@@ -21,7 +21,8 @@ KANAYAMA_GAINS = (1.5, 6.0, 3.0)  # Kx, Ky, Kth
 CONTROLLERS = ("pure_pursuit", "pure_pursuit_time", "kanayama")
 
 
-def _steer(pose: np.ndarray, goal: np.ndarray, v: np.ndarray) -> np.ndarray:
+def steer(pose: np.ndarray, goal: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Pure-pursuit steering toward goal (B, 2) from pose (B, 3) at speed v (B,): u (B, 2)."""
     alpha = wrap(np.arctan2(goal[:, 1] - pose[:, 1], goal[:, 0] - pose[:, 0]) - pose[:, 2])
     return np.stack([v, v * 2.0 * np.sin(alpha) / LOOKAHEAD], axis=-1)
 
@@ -45,7 +46,7 @@ class PurePursuit:
             if not near.any():
                 break
             idx = np.where(near, (idx + 1) % self.path.n, idx)
-        return {"idx": idx}, _steer(pose, self.path.xy[b, idx], self.v_cmd)
+        return {"idx": idx}, steer(pose, self.path.xy[b, idx], self.v_cmd)
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ class TimeIndexedPurePursuit:
         return {"goals": self.goals()}
 
     def act(self, state, pose, k):
-        return state, _steer(pose, state["goals"][:, k], self.v_cmd)
+        return state, steer(pose, state["goals"][:, k], self.v_cmd)
 
 
 @dataclass(frozen=True)
