@@ -25,7 +25,7 @@ from wmbench.runs.rollout import (
 from wmbench.store import Store
 
 runner = CliRunner()
-COLUMNS = ["observer", "condition", "seed", "mode", "H", "k", "k_label", "h", "n_forks",
+COLUMNS = ["observer", "condition", "seed", "mode", "horizon", "k", "k_label", "h", "n_forks",
            "pos_rmse_m", "pos_mse_m2", "head_rmse_rad", "head_mse_rad2", "artifact"]
 
 
@@ -57,7 +57,7 @@ def test_rollout_cli_artifacts_cache_and_summary(tmp_path):
     assert len(files) == 8
     tabs = [pq.read_table(f) for f in files]
     assert all(t.column_names == COLUMNS for t in tabs)
-    t = next(t for t in tabs if t.column("H")[0].as_py() == 20 and
+    t = next(t for t in tabs if t.column("horizon")[0].as_py() == 20 and
              t.column("k_label")[0].as_py() == "inf" and t.column("observer")[0].as_py() == "ekf")
     assert t.num_rows == 2 * 20 and t.column("k")[0].as_py() == math.inf
     assert t.column("h").to_pylist() == list(range(1, 21)) * 2
@@ -75,8 +75,7 @@ def test_rollout_cli_artifacts_cache_and_summary(tmp_path):
     assert r3.exit_code == 0 and "8 cached (cache hit), 0 computed" in r3.stderr
     assert "pos@H m" in r3.stdout and r3.stdout.count(" nominal ") == 8
     # the sql view
-    # (DuckDB is case-insensitive: it reads the step column h as h_1 beside H)
-    r4 = wm(tmp_path, "sql", "SELECT count(*) AS n FROM rollout WHERE h_1 = H", "--json")
+    r4 = wm(tmp_path, "sql", "SELECT count(*) AS n FROM rollout WHERE h = horizon", "--json")
     assert r4.exit_code == 0, r4.output
     assert json.loads(r4.stdout) == [{"n": 16}]  # 8 units x 2 seeds
 

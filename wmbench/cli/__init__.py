@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from wmbench.cli import errorshape_cmds, eval_cmds, rollout_cmds, store_cmds
+from wmbench.cli import errorshape_cmds, eval_cmds, rank_cmds, rollout_cmds, store_cmds
 from wmbench.cli.common import GLOBAL
 
 app = typer.Typer(
@@ -30,6 +30,7 @@ eval_cmds.register(app)
 rollout_cmds.register(app)
 store_cmds.register(app)
 errorshape_cmds.register(app)
+rank_cmds.register(app)
 
 
 def main() -> None:

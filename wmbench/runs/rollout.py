@@ -2,13 +2,12 @@
 
 Each unit's table (kind ``rollout``) is tidy, one row per (seed, h), h = 1..H:
 
-    observer, condition, seed, mode, H, k (DOUBLE, +inf for inf), k_label ('1', 'inf'),
-    h, n_forks, pos_rmse_m, pos_mse_m2, head_rmse_rad, head_mse_rad2
+    observer, condition, seed, mode, horizon (= H), k (DOUBLE, +inf for inf),
+    k_label ('1', 'inf'), h, n_forks, pos_rmse_m, pos_mse_m2, head_rmse_rad, head_mse_rad2
 
-where the RMSE/MSE are over the run's forks at rollout step h. Beware in SQL:
-DuckDB identifiers are case-insensitive, so over these files it names the step
-column ``h_1`` (``H`` keeps its name) and ``WHERE h = H`` is silently always
-true; write ``WHERE h_1 = H``. Scores (what
+where the RMSE/MSE are over the run's forks at rollout step h. The horizon column
+is not called ``H`` because DuckDB identifiers are case-insensitive (``H`` and
+``h`` would clash); the step-H rows are ``WHERE h = horizon``. Scores (what
 ``rank`` reads, see ``parse_rollout_metric``), per (observer, condition):
 
 * ``pos`` / ``head``: RMSE over forks and seeds at h = H, i.e.
@@ -183,7 +182,7 @@ def _unit_table(observer: str, condition: str, seeds: np.ndarray, mode: str,
         "condition": pa.array([condition] * rows, pa.string()),
         "seed": np.repeat(seeds.astype(np.int64), H),
         "mode": pa.array([mode] * rows, pa.string()),
-        "H": np.full(rows, H, dtype=np.int64),
+        "horizon": np.full(rows, H, dtype=np.int64),
         "k": np.full(rows, k),
         "k_label": pa.array([kl] * rows, pa.string()),
         "h": np.tile(np.arange(1, H + 1, dtype=np.int64), n),

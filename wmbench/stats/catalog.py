@@ -122,10 +122,7 @@ def parse_rollout(name: str) -> tuple[str, int, int | None, str] | None:
         from wmbench.runs.rollout import parse_rollout_metric
     except ImportError:
         return _parse_rollout_local(name)
-    try:
-        return tuple(parse_rollout_metric(name))  # type: ignore[return-value]
-    except (WmbenchError, ValueError):
-        return None
+    return tuple(parse_rollout_metric(name))  # type: ignore[return-value]  # clear errors
 
 
 def get_metric(name: str) -> Metric:
@@ -212,3 +209,8 @@ def _rollout_module():
         raise WmbenchError("rollout metrics need wmbench.runs.rollout, which this checkout "
                            "does not have yet") from None
     return rollout
+
+
+def k_text(k: int | None) -> str:
+    """The update interval as the CLI writes it: '5', 'inf'."""
+    return "inf" if k is None else str(int(k))

@@ -1,6 +1,8 @@
 -- summary.sql (v1): per observer and condition, every numeric metric column of a
 -- per-run artifact table summarized over seeds: n, mean, sample sd and the
--- normal-approximation 95% half-width 1.96 sd / sqrt(n). NaN counts as missing.
+-- normal-approximation 95% half-width 1.96 sd / sqrt(n). NaN and inf count as missing
+-- (isfinite, not isnan: DuckDB 2.0.1 can skip isnan on Parquet columns whose
+-- statistics are finite).
 -- Parameters: $files (list of Parquet paths), $observers and $conditions (lists,
 -- used only to order the rows as the user listed them).
 WITH runs AS (
@@ -12,7 +14,7 @@ long AS (
 ),
 clean AS (
     SELECT observer, condition, metric,
-           CASE WHEN isnan(value) THEN NULL ELSE value END AS value
+           CASE WHEN isfinite(value) THEN value END AS value
     FROM long
 )
 SELECT observer, condition, metric,

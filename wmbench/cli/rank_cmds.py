@@ -1,0 +1,360 @@
+"""rank: agreement between offline scores and the closed loop (wmbench.stats.rank)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from typing import Annotated
+
+import typer
+from rich import box
+from rich.table import Table
+
+from wmbench.cli.common import (
+    GLOBAL,
+    Conditions,
+    ConditionsFile,
+    Json,
+    Observers,
+    Quiet,
+    RichReporter,
+    Seeds,
+    Steps,
+    Timing,
+    cli_command,
+    emit_json,
+    fmt,
+    get_store,
+    stderr,
+    stdout,
+)
+
+Controller = Annotated[str, typer.Option(
+    "--controller", help="Controller of the episodes (closed loop and logged trajectories): "
+    "pure_pursuit | pure_pursuit_time | kanayama.")]
+MetricOpt = Annotated[list[str] | None, typer.Option(
+    "--metric", "-m", help="Offline score(s) to rank by; repeat or comma-separate for one row "
+    "each (default replay_pos). See --list-metrics.")]
+
+STAT_COLS = [("rho", "ρ", 3), ("rho_cond_median", "ρ cond\nmedian", 3),
+             ("rho_cond_min", "ρ cond\nmin", 3), ("pairwise_acc", "pairwise\nacc", 3),
+             ("top1_failures", "top-1\nfail", 0), ("top1_acc", "top-1\nacc", 3),
+             ("regret_mean", "regret\nmean", 4), ("regret_median", "regret\nmedian", 4),
+             ("regret_max", "regret\nmax", 4), ("regret_cvar", "CVaR\nregret", 4)]
+
+
+def _command(sub: str, args: dict, extra: list[str] = ()) -> str:
+    parts = ["wmbench"]
+    if GLOBAL.store is not None:
+        parts += ["--store", str(GLOBAL.store)]
+    parts += [sub, "--observers", args["observers"], "--conditions", args["conditions"],
+              "--seeds", str(args["seeds"])]
+    if args["conditions_file"] is not None:
+        parts += ["--conditions-file", str(args["conditions_file"])]
+    for opt, default in (("steps", 220), ("timing", "paper"), ("controller", "pure_pursuit")):
+        if args[opt] != default:
+            parts += [f"--{opt}", str(args[opt])]
+    return " ".join(shlex.quote(p) for p in [*parts, *extra])
+
+
+def _make_commands(missing, args: dict) -> list[str]:
+    """The command(s) that make the missing units: one per source (per rollout mode)."""
+    from wmbench.stats.catalog import k_text
+
+    cmds = []
+    srcs = list(dict.fromkeys(m.source for m, _ in missing))
+    for src in srcs:
+        if src in ("replay", "closedloop"):
+            cmds.append(_command(src, args))
+            continue
+        for mode in dict.fromkeys(m.mode for m, _ in missing if m.source == "rollout"):
+            ms = [m for m, _ in missing if m.source == "rollout" and m.mode == mode]
+            Hs = ",".join(str(h) for h in dict.fromkeys(m.H for m in ms))
+            extra = ["--H", Hs]
+            if mode == "policy":
+                extra += ["--mode", "policy"]
+            else:
+                extra += ["--k", ",".join(dict.fromkeys(k_text(m.k) for m in ms))]
+            for opt in ("warmup", "stride"):
+                if args[opt] != 10:
+                    extra += [f"--{opt}", str(args[opt])]
+            cmds.append(_command("rollout", args, extra))
+    return cmds
+
+
+def _compute_missing(store, missing, specs, conds, seeds, ep, args, rep) -> None:
+    from wmbench import runs
+
+    srcs = {m.source for m, _ in missing}
+    if "closedloop" in srcs:
+        runs.ensure_closedloop(store, specs, conds, seeds, ep, rep=rep)
+    trajs = [runs.trajectory_unit(c, seeds, ep) for c in conds]
+    if srcs & {"replay", "rollout"}:
+        runs.ensure_trajectories(store, trajs, False, rep)
+    if "replay" in srcs:
+        runs.ensure_replay(store, specs, trajs, False, rep)
+    if "rollout" in srcs:
+        from wmbench.runs.rollout import ensure_rollout
+
+        rms = [m for m, _ in missing if m.source == "rollout"]
+        for mode in dict.fromkeys(m.mode for m in rms):
+            grid = list(dict.fromkeys((m.H, m.k) for m in rms if m.mode == mode))
+            ensure_rollout(store, specs, trajs, grid, mode, args["warmup"], args["stride"],
+                           False, rep)
+
+
+def _cell(row: dict, col: str, digits: int, seed_boot: bool) -> str:
+    v = row.get(col)
+    text = str(v) if isinstance(v, int) else fmt(v, digits)
+    if seed_boot and row.get(f"{col}_lo") is not None:
+        lo, hi = row[f"{col}_lo"], row[f"{col}_hi"]
+        text += f"\n{fmt(lo, digits)} – {fmt(hi, digits)}" if digits else f"\n{lo:g} – {hi:g}"
+    return text
+
+
+def _summary_table(rows: list[dict], title: str, opts, cols=STAT_COLS,
+                   with_compare: bool = True) -> Table:
+    t = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
+              pad_edge=False)
+    t.add_column("metric", no_wrap=True)
+    for _, label, _ in cols:
+        t.add_column(label, justify="right", no_wrap=True)
+    compare = with_compare and opts.compare
+    if compare:
+        t.add_column("Δ mean regret\n95% CI", justify="right", no_wrap=True)
+        t.add_column("p sign-\nflip", justify="right", no_wrap=True)
+    for r in rows:
+        cells = [r["metric"]]
+        for col, _, d in cols:
+            cells.append(_cell(r, col, d, bool(opts.seed_bootstrap)))
+        if compare:
+            if r.get("diff_regret_mean") is None:
+                cells += ["-", "-"]
+            else:
+                cells.append(f"{fmt(r['diff_regret_mean'], 4)}\n"
+                             f"{fmt(r['diff_lo'], 4)} – {fmt(r['diff_hi'], 4)}")
+                cells.append(f"{r['p_signflip']:.4f}")
+        t.add_row(*cells)
+    return t
+
+
+def _summary_tables(rows: list[dict], title: str, opts) -> list[Table]:
+    """One table, one row per metric; with seed intervals (two lines a cell) it is split
+    in two (rank agreement, selection regret) so that it fits the terminal."""
+    if not opts.seed_bootstrap:
+        return [_summary_table(rows, title, opts)]
+    return [_summary_table(rows, "rank " + title, opts, STAT_COLS[:6], False),
+            _summary_table(rows, "selection regret", opts, STAT_COLS[6:], True)]
+
+
+def _per_condition_table(rows: list[dict], names: list[str], conditions: list[str]) -> Table:
+    t = Table(title="per condition: chosen observer, closed-loop oracle, regret",
+              title_justify="left")
+    t.add_column("condition")
+    t.add_column("oracle")
+    for m in names:
+        t.add_column(f"{m}\npick")
+        t.add_column("regret", justify="right")
+        t.add_column("ρ", justify="right")
+    cell = {(r["metric"], r["condition"]): r for r in rows}
+    for c in conditions:
+        first = next((cell[(m, c)] for m in names if (m, c) in cell), None)
+        if first is None:
+            continue
+        cells = [c, first["oracle"]]
+        for m in names:
+            r = cell.get((m, c))
+            if r is None:
+                cells += ["-", "-", "-"]
+                continue
+            pick = r["chosen"] + ("" if r["top1_ok"] else " ✗") + ("*" if r["choice_tied"] else "")
+            cells += [pick, fmt(r["regret"], 4), fmt(r["rho"], 2)]
+        t.add_row(*cells)
+    return t
+
+
+def _list_metrics(as_json: bool) -> None:
+    from wmbench.stats.catalog import list_metrics
+
+    ms = list_metrics()
+    if as_json:
+        return emit_json([{"name": m.name, "source": m.source, "column": m.column,
+                           "aggregation": m.agg, "unit": m.unit, "description": m.description}
+                          for m in ms])
+    t = Table(title="metrics (lower is better); rollout names follow the patterns "
+              "rollout_<q>_H<H>_k<k|inf> and policy_<q>_H<H>, q in pos|head|posmean|headmean",
+              title_justify="left")
+    for c in ("name", "artifact", "column", "over seeds", "unit", "what"):
+        t.add_column(c)
+    for m in ms:
+        agg = "mean" if m.agg == "mean" else ("RMSE, mean over h" if m.h_from == 1 and m.H != 1
+                                              else "RMSE over forks")
+        t.add_row(m.name, m.source, m.column, agg, m.unit, m.description)
+    stdout.print(t)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    @cli_command
+    def rank(metric: MetricOpt = None,
+             target: Annotated[str, typer.Option(
+                 "--target", "-t", help="Closed-loop score the offline ones should agree "
+                 "with.")] = "closedloop_ct",
+             observers: Observers = "core", conditions: Conditions = "sweep24",
+             seeds: Seeds = 10, conditions_file: ConditionsFile = None, steps: Steps = 220,
+             timing: Timing = "paper", controller: Controller = "pure_pursuit",
+             warmup: Annotated[int, typer.Option("--warmup", help="Rollout metrics: first "
+                                                 "fork after this step.")] = 10,
+             stride: Annotated[int, typer.Option("--stride", help="Rollout metrics: steps "
+                                                 "between forks.")] = 10,
+             compare: Annotated[str | None, typer.Option(
+                 "--compare", help="Metric B: paired bootstrap interval of the mean-regret "
+                 "difference (each metric minus B) and sign-flip p-value.")] = None,
+             boot: Annotated[int, typer.Option("--boot", help="Bootstrap resamples of "
+                                               "conditions (with --compare).")] = 10_000,
+             perm: Annotated[int, typer.Option("--perm", help="Sign-flip resamples (with "
+                                               "--compare).")] = 10_000,
+             boot_seed: Annotated[int, typer.Option("--boot-seed", help="Seed of every "
+                                                    "resample (numpy default_rng).")] = 0,
+             seed_bootstrap: Annotated[int, typer.Option(
+                 "--seed-bootstrap", help="N: resample the evaluation seeds N times (per "
+                 "condition, with replacement) and give a 95% interval for every "
+                 "statistic.")] = 0,
+             per_condition: Annotated[bool, typer.Option(
+                 "--per-condition", help="Also the per-condition detail (chosen observer, "
+                 "oracle, regret); with --csv, print that instead of the summary.")] = False,
+             show_sql: Annotated[bool, typer.Option(
+                 "--show-sql", help="Print the SQL statements that produced the table.")] = False,
+             compute: Annotated[bool, typer.Option(
+                 "--compute", help="Compute missing input artifacts instead of stopping.")] = False,
+             list_metrics: Annotated[bool, typer.Option(
+                 "--list-metrics", help="List the available scores and exit.")] = False,
+             json: Json = False, csv: Annotated[bool, typer.Option(
+                 "--csv", help="CSV on stdout.")] = False,
+             quiet: Quiet = False) -> None:
+        """Does an offline score pick the observers closed loop prefers? Spearman rho, top-1,
+        regret, CVaR, paired bootstrap and sign-flip test (see docs/statistics.md)."""
+        if list_metrics:
+            return _list_metrics(json)
+        from wmbench.config import load_conditions
+        from wmbench.errors import WmbenchError
+        from wmbench.observers import registry
+        from wmbench.runs import EpisodeSettings, check_seeds
+        from wmbench.stats.catalog import get_metric, metric_needs, split_names
+        from wmbench.stats.rank import RankOptions, ScoreInput, compute_rank, rank_key
+
+        if json and csv:
+            raise WmbenchError("give --json or --csv, not both")
+        names = split_names(metric) or ["replay_pos"]
+        metrics = [get_metric(n) for n in names]
+        tgt = get_metric(target)
+        cmp_metric = get_metric(compare) if compare else None
+        opts = RankOptions(compare=cmp_metric.name if cmp_metric else None, boot=boot,
+                           perm=perm, boot_seed=boot_seed, seed_bootstrap=seed_bootstrap)
+        if warmup < 0 or stride < 1:
+            raise WmbenchError("--warmup must be >= 0 and --stride >= 1")
+        conds = load_conditions(conditions_file).resolve(conditions)
+        seeds = check_seeds(seeds)
+        ep = EpisodeSettings(n_steps=steps, timing=timing, controller=controller)
+        store = get_store()
+        specs = registry.resolve(observers, context=store)
+        if len(specs) < 2:
+            raise WmbenchError("ranking needs at least two observers")
+        args = {"observers": observers, "conditions": conditions, "seeds": seeds,
+                "conditions_file": conditions_file, "steps": steps, "timing": timing,
+                "controller": controller, "warmup": warmup, "stride": stride}
+        rep = RichReporter(quiet or json or csv)
+
+        scored = list(dict.fromkeys([*metrics, tgt, *([cmp_metric] if cmp_metric else [])]))
+        needs = {m.name: metric_needs(m, specs, conds, seeds, ep, warmup, stride)
+                 for m in scored}
+        missing = [(m, n) for m in scored for n in needs[m.name]
+                   if not store.exists(n.unit.kind, n.unit.key)]
+        if missing and not compute:
+            by_src: dict[str, int] = {}
+            for m, _ in missing:
+                by_src[m.source] = by_src.get(m.source, 0) + 1
+            what = ", ".join(f"{n} {s}" for s, n in by_src.items())
+            raise WmbenchError(f"missing input artifacts ({what} unit(s)); make them with: "
+                               + " ; ".join(_make_commands(missing, args))
+                               + " (or rerun rank with --compute)")
+        if missing:
+            _compute_missing(store, missing, specs, conds, seeds, ep, args, rep)
+        for m in scored:
+            for n in needs[m.name]:
+                store.check(n.unit.kind, n.unit.key)
+
+        def score_input(m):
+            return ScoreInput(m, tuple(str(store.ref(n.unit.kind, n.unit.key).path)
+                                       for n in needs[m.name]))
+
+        obs_names, cond_names = [s.name for s in specs], [c.name for c in conds]
+        inputs = {f"{m.name}:{n.observer}@{n.condition}": n.unit.key
+                  for m in scored for n in needs[m.name]}
+        key, config = rank_key([m for m in metrics], tgt, obs_names, cond_names, seeds, opts,
+                               inputs)
+        res_path = str(store.ref("rank_resamples", key).path)
+        extra = [score_input(cmp_metric)] if cmp_metric and cmp_metric not in metrics else []
+        result = compute_rank([score_input(m) for m in metrics], score_input(tgt), obs_names,
+                              cond_names, seeds, opts, extra=extra, resample_path=res_path)
+        cached = store.exists("rank", key)
+        if not cached:
+            label = f"{', '.join(names)} vs {tgt.name}"
+            if result.resamples is not None:
+                store.write("rank_resamples", key, result.resamples, config, inputs,
+                            extra={"label": label})
+            store.write("rank_conditions", key, result.per_condition, config, inputs,
+                        extra={"label": label})
+            store.write("rank", key, result.summary, config, inputs, extra={"label": label})
+        summary = result.summary.to_pylist()
+        detail = result.per_condition.to_pylist()
+        if json:
+            out = {"rank": {"key": key, "status": "cached" if cached else "computed",
+                            "path": str(store.ref("rank", key).path)},
+                   "metrics": names, "target": tgt.name, "observers": obs_names,
+                   "conditions": cond_names, "seeds": seeds,
+                   "options": config["options"], "summary": _clean(summary),
+                   "per_condition": _clean(detail), "notes": result.notes}
+            if show_sql:
+                out["sql"] = result.script
+            return emit_json(out)
+        if csv:
+            import pyarrow.csv as pacsv
+
+            pacsv.write_csv(result.per_condition if per_condition else result.summary,
+                            sys.stdout.buffer)
+            return
+        if not quiet:
+            for n in result.notes:
+                stderr.print(f"note: {n}", highlight=False)
+        title = (f"agreement with {tgt.name} ({len(cond_names)} conditions x "
+                 f"{len(obs_names)} observers, {seeds} seeds, {ep.controller}, "
+                 f"{ep.timing} timing)")
+        for table in _summary_tables(summary, title, opts):
+            stdout.print(table)
+        k = summary[0]["cvar_k"] if summary else None
+        foot = (f"lower is better for both scores; regret in {tgt.unit}; top-1 fail: conditions "
+                "where the offline pick is not a closed-loop best (offline ties go to the "
+                f"first listed observer); CVaR: mean regret of the {k} worst of "
+                f"{len(cond_names)} conditions")
+        if opts.compare:
+            foot += (f"; Δ = mean regret minus {opts.compare}'s, paired bootstrap over "
+                     f"conditions ({opts.boot} resamples), sign-flip p ({opts.perm}, +1 "
+                     "corrected, two-sided)")
+        if opts.seed_bootstrap:
+            foot += (f"; second line: 2.5-97.5% over {opts.seed_bootstrap} seed resamples "
+                     "(per condition, with replacement)")
+        stdout.print(foot + f"; rank/{key} ({'cached' if cached else 'written'})",
+                     style="dim", highlight=False)
+        if per_condition:
+            stdout.print(_per_condition_table(detail, names, cond_names))
+            stdout.print("✗: not a closed-loop best; *: tie in the offline score", style="dim")
+        if show_sql:
+            sys.stdout.flush()
+            sys.stdout.write(result.script)
+
+
+def _clean(rows: list[dict]) -> list[dict]:
+    from wmbench.cli.common import clean_number
+
+    return [{k: clean_number(v) for k, v in r.items()} for r in rows]
