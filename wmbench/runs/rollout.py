@@ -46,7 +46,7 @@ from wmbench.runs.logs import LogArrays, load_logs, unit_episode, world_for
 from wmbench.sim.sensing import odometry
 from wmbench.store.store import Store
 
-ROLLOUT_VERSION = 1
+ROLLOUT_VERSION = 2  # 2: horizon column renamed from H
 POLICY_CONTROLLER = "pure_pursuit_time"
 QUANTITIES = ("pos", "head", "posmean", "headmean")
 # The study's offline rollout metrics (SPEC section 6).
