@@ -240,8 +240,8 @@ def register(app: typer.Typer) -> None:
         from wmbench.errors import WmbenchError
         from wmbench.observers import registry
         from wmbench.runs import EpisodeSettings, check_seeds
-        from wmbench.stats.catalog import get_metric, metric_needs, split_names
-        from wmbench.stats.rank import RankOptions, ScoreInput, compute_rank, rank_key
+        from wmbench.stats.catalog import get_metric, split_names
+        from wmbench.stats.rank import MissingInputs, RankOptions, rank_from_store
 
         if json and csv:
             raise WmbenchError("give --json or --csv, not both")
@@ -265,47 +265,20 @@ def register(app: typer.Typer) -> None:
                 "controller": controller, "warmup": warmup, "stride": stride}
         rep = RichReporter(quiet or json or csv)
 
-        scored = list(dict.fromkeys([*metrics, tgt, *([cmp_metric] if cmp_metric else [])]))
-        needs = {m.name: metric_needs(m, specs, conds, seeds, ep, warmup, stride)
-                 for m in scored}
-        missing = [(m, n) for m in scored for n in needs[m.name]
-                   if not store.exists(n.unit.kind, n.unit.key)]
-        if missing and not compute:
-            by_src: dict[str, int] = {}
-            for m, _ in missing:
-                by_src[m.source] = by_src.get(m.source, 0) + 1
-            what = ", ".join(f"{n} {s}" for s, n in by_src.items())
-            raise WmbenchError(f"missing input artifacts ({what} unit(s)); make them with: "
-                               + " ; ".join(_make_commands(missing, args))
-                               + " (or rerun rank with --compute)")
-        if missing:
+        def compute_missing(missing):
             _compute_missing(store, missing, specs, conds, seeds, ep, args, rep)
-        for m in scored:
-            for n in needs[m.name]:
-                store.check(n.unit.kind, n.unit.key)
 
-        def score_input(m):
-            return ScoreInput(m, tuple(str(store.ref(n.unit.kind, n.unit.key).path)
-                                       for n in needs[m.name]))
-
+        try:
+            run = rank_from_store(store, metrics, tgt, specs, conds, seeds, ep, opts, warmup,
+                                  stride, compute_missing if compute else None,
+                                  recompute=show_sql)
+        except MissingInputs as e:
+            raise WmbenchError(f"{e}; make them with: "
+                               + " ; ".join(_make_commands(e.missing, args))
+                               + " (or rerun rank with --compute)") from None
+        key, result, cached = run.key, run.result, run.cached
         obs_names, cond_names = [s.name for s in specs], [c.name for c in conds]
-        inputs = {f"{m.name}:{n.observer}@{n.condition}": n.unit.key
-                  for m in scored for n in needs[m.name]}
-        key, config = rank_key([m for m in metrics], tgt, obs_names, cond_names, seeds, opts,
-                               inputs)
-        res_path = str(store.ref("rank_resamples", key).path)
-        extra = [score_input(cmp_metric)] if cmp_metric and cmp_metric not in metrics else []
-        result = compute_rank([score_input(m) for m in metrics], score_input(tgt), obs_names,
-                              cond_names, seeds, opts, extra=extra, resample_path=res_path)
-        cached = store.exists("rank", key)
-        if not cached:
-            label = f"{', '.join(names)} vs {tgt.name}"
-            if result.resamples is not None:
-                store.write("rank_resamples", key, result.resamples, config, inputs,
-                            extra={"label": label})
-            store.write("rank_conditions", key, result.per_condition, config, inputs,
-                        extra={"label": label})
-            store.write("rank", key, result.summary, config, inputs, extra={"label": label})
+        config = run.config
         summary = result.summary.to_pylist()
         detail = result.per_condition.to_pylist()
         if json:

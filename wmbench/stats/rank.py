@@ -462,3 +462,77 @@ def rank_key(metrics: Sequence[Metric], target: Metric, observers: Sequence[str]
               "conditions": list(conditions), "seeds": int(n_seeds),
               "options": options_identity(opts)}
     return artifact_key("rank", config, inputs), config
+
+
+# ---------------------------------------------------------------------------- from the store
+class MissingInputs(WmbenchError):
+    """Input artifacts a rank needs are absent. ``missing``: [(Metric, Need)]."""
+
+    def __init__(self, missing: list):
+        self.missing = missing
+        by_src: dict[str, int] = {}
+        for m, _ in missing:
+            by_src[m.source] = by_src.get(m.source, 0) + 1
+        super().__init__("missing input artifacts (" + ", ".join(
+            f"{n} {s}" for s, n in by_src.items()) + " unit(s))")
+
+
+@dataclass
+class StoredRank:
+    key: str
+    config: dict
+    inputs: dict[str, str]
+    result: RankResult
+    cached: bool  # True: read back from the rank artifact, not recomputed
+
+
+def rank_from_store(store, metrics: Sequence[Metric], target: Metric, specs: Sequence,
+                    conds: Sequence, n_seeds: int, ep, opts: RankOptions = RankOptions(),
+                    warmup: int = 10, stride: int = 10, compute_missing=None,
+                    recompute: bool = False) -> StoredRank:
+    """Rank ``metrics`` against ``target`` over the store's artifacts; cache the result.
+
+    ``compute_missing(missing)`` makes absent inputs (else MissingInputs is raised).
+    A rank artifact with the same key is read back unless ``recompute`` (the SQL
+    script of a read-back result is empty).
+    """
+    from wmbench.stats.catalog import get_metric, metric_needs
+
+    cmp_metric = get_metric(opts.compare) if opts.compare else None
+    scored = list(dict.fromkeys([*metrics, target, *([cmp_metric] if cmp_metric else [])]))
+    needs = {m.name: metric_needs(m, specs, conds, n_seeds, ep, warmup, stride) for m in scored}
+    missing = [(m, n) for m in scored for n in needs[m.name]
+               if not store.exists(n.unit.kind, n.unit.key)]
+    if missing:
+        if compute_missing is None:
+            raise MissingInputs(missing)
+        compute_missing(missing)
+    for m in scored:
+        for n in needs[m.name]:
+            store.check(n.unit.kind, n.unit.key)
+    obs_names, cond_names = [s.name for s in specs], [c.name for c in conds]
+    inputs = {f"{m.name}:{n.observer}@{n.condition}": n.unit.key
+              for m in scored for n in needs[m.name]}
+    key, config = rank_key(list(metrics), target, obs_names, cond_names, n_seeds, opts, inputs)
+    if not recompute and store.exists("rank", key) and store.exists("rank_conditions", key):
+        summary = store.read("rank", key).drop_columns(["artifact"])
+        res = RankResult(summary, store.read("rank_conditions", key).drop_columns(["artifact"]),
+                         None, "", _notes(summary))
+        return StoredRank(key, config, inputs, res, True)
+
+    def score_input(m):
+        return ScoreInput(m, tuple(str(store.ref(n.unit.kind, n.unit.key).path)
+                                   for n in needs[m.name]))
+
+    extra = [score_input(cmp_metric)] if cmp_metric and cmp_metric not in metrics else []
+    result = compute_rank([score_input(m) for m in metrics], score_input(target), obs_names,
+                          cond_names, n_seeds, opts, extra=extra,
+                          resample_path=str(store.ref("rank_resamples", key).path))
+    label = f"{', '.join(m.name for m in metrics)} vs {target.name}"
+    if result.resamples is not None:
+        store.write("rank_resamples", key, result.resamples, config, inputs,
+                    extra={"label": label})
+    store.write("rank_conditions", key, result.per_condition, config, inputs,
+                extra={"label": label})
+    store.write("rank", key, result.summary, config, inputs, extra={"label": label})
+    return StoredRank(key, config, inputs, result, False)
