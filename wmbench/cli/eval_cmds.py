@@ -105,6 +105,7 @@ def register(app: typer.Typer) -> None:
         """Run observers over the logged expert trajectories: position/heading RMSE."""
         from wmbench.observers import registry
         from wmbench.runs import ensure_replay, ensure_trajectories, replay_unit, trajectory_unit
+        from wmbench.runs.base import load_needed
 
         conds, seeds, ep = resolve_eval(conditions, conditions_file, seeds, steps, timing, controller)
         store = get_store()
@@ -115,6 +116,8 @@ def register(app: typer.Typer) -> None:
             units = [replay_unit(s, t) for s in specs for t in trajs]
             return print_dry(dry_statuses(store, trajs, False) + dry_statuses(store, units, force,
                                                                 ("replay_steps",)), json)
+        load_needed(store, specs, [replay_unit(s, t) for s in specs for t in trajs], force,
+                    ("replay_steps",))
         tst = ensure_trajectories(store, trajs, False, rep)
         if any(s.status == "computed" for s in tst):
             rep.note(f"simulated {sum(s.status == 'computed' for s in tst)} missing trajectory "

@@ -75,6 +75,7 @@ def register(app: typer.Typer) -> None:
         from wmbench.observers import registry
         from wmbench.protocols.rollout import MODES
         from wmbench.runs import ensure_trajectories, trajectory_unit
+        from wmbench.runs.base import load_needed
         from wmbench.runs.rollout import (
             ensure_rollout,
             parse_horizons,
@@ -105,6 +106,9 @@ def register(app: typer.Typer) -> None:
         if mode == "policy" and ep.controller != "pure_pursuit_time":
             rep.note("note: policy rollouts drive the time-indexed pure pursuit; the paper also "
                      "generates the trajectories with it (--controller pure_pursuit_time)")
+        load_needed(store, specs, [rollout_unit(s, t, H=h, k=kk, mode=mode, warmup=warmup,
+                                                stride=stride)
+                                   for s in specs for t in trajs for h, kk in grid], force)
         tst = ensure_trajectories(store, trajs, False, rep)
         if any(s.status == "computed" for s in tst):
             rep.note(f"simulated {sum(s.status == 'computed' for s in tst)} missing trajectory "

@@ -125,3 +125,5 @@ register(ObserverSpec("ekf", "wmbench.observers.analytic:EKF",
                       description="EKF with sequential range-bearing updates"))
 register_group("analytic", ["dr", "ekf"])
 register_group("core", ["dr", "ekf", "gru_dr", "ssm_dr", "gru_ekf", "ssm_ekf"])
+# Learned residual observers of configs/models.toml (names and groups; torch loads lazily).
+register_provider(*importlib.import_module("wmbench.learned.zoo").registry_provider())

@@ -104,3 +104,17 @@ def dedupe(units: Sequence[Unit]) -> list[Unit]:
     return list(seen.values())
 
 
+
+
+def load_needed(store: Store, specs: Sequence, units: Sequence[Unit], force: bool,
+                also: Sequence[str] = ()) -> None:
+    """Build (and so validate) the observers whose units must be computed, before any work.
+
+    Observers whose units are all cached are never built: a cache hit needs no model
+    (and no torch import).
+    """
+    names = {u.config["observer"]["name"] for u in units
+             if force or not all(store.exists(k, u.key) for k in (u.kind, *also))}
+    for s in specs:
+        if s.name in names:
+            s.make()

@@ -1,0 +1,135 @@
+"""CLI: wmbench train / models, learned observers in replay and closedloop, bad input."""
+
+import json
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from wmbench.cli import app
+
+runner = CliRunner()
+
+
+def wm(store, *args):
+    return runner.invoke(app, ["--store", str(store), *args])
+
+
+def one_error_line(res):
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert res.exit_code == 2, res.output
+    assert len(lines) == 1 and lines[0].startswith("error:"), res.stderr
+    assert "Traceback" not in res.output
+    return lines[0]
+
+
+def test_train_then_cache_hit_then_use(tiny, tmp_path):
+    args = ["train", "--model", "gru_ekf", "--curriculum", "tinylb", "--seed", "1",
+            "--workers", "1", "--json"]
+    r1 = wm(tmp_path, *args)
+    assert r1.exit_code == 0, r1.output
+    (m1,) = json.loads(r1.stdout)["models"]
+    assert m1["model"] == "gru_ekf+lb@1" and m1["status"] == "computed"
+    assert m1["best_val_loss"] < m1["init_val_loss"]
+    r2 = wm(tmp_path, *args)
+    (m2,) = json.loads(r2.stdout)["models"]
+    assert m2["status"] == "cached" and m2["key"] == m1["key"]
+    r3 = wm(tmp_path, "train", "--model", "gru_ekf+lb@1", "--workers", "1")
+    assert r3.exit_code == 0 and "1 cached (cache hit), 0 trained" in r3.stderr
+    # usable by name next to the analytic observers
+    r4 = wm(tmp_path, "replay", "-o", "ekf,gru_ekf+lb@1", "-c", "nominal", "--seeds", "2",
+            "--steps", "30", "--json")
+    assert r4.exit_code == 0, r4.output
+    rows = json.loads(r4.stdout)["summary"]
+    assert {r["observer"] for r in rows} == {"ekf", "gru_ekf+lb@1"}
+    r5 = wm(tmp_path, "closedloop", "-o", "dr,gru_ekf+lb@1", "-c", "nominal", "--seeds", "2",
+            "--steps", "30", "--json")
+    assert r5.exit_code == 0, r5.output
+    keys = {a["key"] for a in json.loads(r5.stdout)["artifacts"]}
+    assert len(keys) == 2
+    # a retrained (different) checkpoint would change the closed-loop key: fingerprint
+    from wmbench.observers import registry
+    from wmbench.store import Store
+
+    (spec,) = registry.resolve("gru_ekf+lb@1", context=Store(tmp_path))
+    assert spec.fingerprint["checkpoint"] == m1["key"]
+
+
+def test_missing_checkpoint_names_the_train_command(tiny, tmp_path):
+    line = one_error_line(wm(tmp_path, "closedloop", "-o", "dr,gru_ekf", "-c", "nominal",
+                             "--seeds", "2"))
+    assert "no checkpoint for gru_ekf" in line
+    assert f"wmbench --store {tmp_path} train --model gru_ekf" in line
+    line = one_error_line(wm(tmp_path, "replay", "-o", "ssm_ekf+lb@2", "--seeds", "2"))
+    assert "train --model ssm_ekf+lb@2" in line
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--model", "lstm_ekf"], "unknown model 'lstm_ekf'"),
+    (["--model", "gru_ekf", "--curriculum", "huge-9000"], "unknown curriculum 'huge-9000'"),
+    (["--zoo", "nope"], "unknown model group 'nope'"),
+    ([], "give exactly one of --model NAME or --zoo GROUP"),
+    (["--model", "gru_ekf", "--zoo", "primary"], "give exactly one of"),
+    (["--zoo", "primary", "--seed", "1"], "--curriculum and --seed go with --model"),
+    (["--model", "gru_ekf", "--workers", "0"], "--workers must be in 1..64"),
+])
+def test_train_bad_input(tiny, tmp_path, args, msg):
+    assert msg in one_error_line(wm(tmp_path, "train", *args))
+    assert not (tmp_path / "checkpoint").exists()
+
+
+def test_unknown_observer_still_lists_learned_names(tiny, tmp_path):
+    line = one_error_line(wm(tmp_path, "replay", "-o", "gru_ekf_typo", "--seeds", "2"))
+    assert "unknown observer 'gru_ekf_typo'" in line and "gru_ekf" in line
+
+
+def test_corrupted_checkpoint(trained_copy, tiny):
+    store, _, st = trained_copy
+    key = st["ssm_ekf"].job.key
+    path = store.ref("checkpoint", key).path
+    path.write_bytes(path.read_bytes()[: 100])
+    line = one_error_line(wm(store.root, "replay", "-o", "ssm_ekf", "--seeds", "2"))
+    assert f"checkpoint/{key}" in line and "corrupted" in line
+    line = one_error_line(wm(store.root, "train", "--model", "ssm_ekf", "--workers", "1"))
+    assert "corrupted" in line
+    r = wm(store.root, "train", "--model", "ssm_ekf", "--workers", "1", "--force", "--json")
+    assert r.exit_code == 0 and json.loads(r.stdout)["models"][0]["status"] == "computed"
+    assert wm(store.root, "replay", "-o", "ssm_ekf", "--seeds", "2", "--steps", "30").exit_code == 0
+
+
+def test_checkpoint_with_wrong_feature_width(trained_copy, tiny):
+    store, _, st = trained_copy
+    key = st["gru_ekf"].job.key
+    dr = pq.read_table(store.ref("checkpoint", st["gru_dr"].job.key).path)
+    pq.write_table(dr, store.ref("checkpoint", key).path)  # a 39-feature model under a 42 key
+    line = one_error_line(wm(store.root, "closedloop", "-o", "gru_ekf", "--seeds", "2",
+                             "--steps", "30"))
+    assert "feature width 39, but the model needs 42" in line
+    # a checkpoint whose values do not fill its shapes
+    t = pq.read_table(store.ref("checkpoint", st["ssm_dr"].job.key).path)
+    vals = t.column("values").to_pylist()
+    vals[0] = vals[0][:-1]
+    t = t.set_column(t.column_names.index("values"), "values", pa.array(vals, pa.list_(pa.float32())))
+    pq.write_table(t, store.ref("checkpoint", st["ssm_dr"].job.key).path)
+    line = one_error_line(wm(store.root, "replay", "-o", "ssm_dr", "--seeds", "2"))
+    assert "corrupted" in line and "values for shape" in line
+
+
+def test_dry_run_and_models_listing(trained_copy, tiny):
+    store, _, st = trained_copy
+    r = wm(store.root, "train", "--zoo", "some", "--dry-run", "--json")
+    assert r.exit_code == 0
+    arts = json.loads(r.stdout)["artifacts"]
+    assert {a["status"] for a in arts if a["kind"] == "checkpoint"} == {"cached"}
+    r = wm(store.root, "train", "--model", "gru_ekf@9,ssm_dr", "--dry-run")
+    assert r.exit_code == 0 and "1 model(s) would be trained, 1 are cached" in r.stdout
+    assert not any(store.root.glob("checkpoint/*.tmp*"))
+    store.ref("checkpoint", st["ssm_ekf"].job.key).manifest_path.unlink()
+    r = wm(store.root, "models", "--json")
+    rows = {m["model"]: m for m in json.loads(r.stdout)["models"]}
+    assert rows["gru_ekf"]["status"] == "trained" and rows["gru_ekf"]["key"] == st["gru_ekf"].job.key
+    assert rows["ssm_ekf"]["status"] == "missing"
+    assert rows["ssm_ekf"]["train_command"] == "wmbench train --model ssm_ekf"
+    r = wm(store.root, "models")
+    assert r.exit_code == 0 and "gru_ekf+lb" in r.stdout and "1 missing" in r.stdout

@@ -1,0 +1,222 @@
+"""Training and validation data of the residual observers (SPEC section 4). numpy only.
+
+An expert (pure pursuit on the true pose) drives each trajectory under its own
+domain-randomized condition. Trajectory i of a split ("train" or "val") is drawn
+from the streams ``learned-data:<split>`` / ``params|run`` / i, so
+
+* every curriculum shares the same base trajectories (standard-200 is the first
+  200 of standard-300, and longblackout-300 and deployment-matched-300 differ
+  from standard-300 only in the carved outages: a matched-data comparison), and
+* validation trajectories come from an independent stream.
+
+A curriculum then carves one extra contiguous outage into a random
+``extra_fraction`` of the trajectories (stream ``curriculum:<name>``) by zeroing z
+and mask over the window; states, targets and odometry are untouched. The DR and
+EKF anchors are computed last, on the carved measurements, with each
+trajectory's own condition.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from wmbench.errors import WmbenchError
+from wmbench.observers.analytic import EKF, DeadReckoning
+from wmbench.observers.protocol import ObserverContext
+from wmbench.protocols.episode import run_episodes
+from wmbench.protocols.replay import run_observer
+from wmbench.runs.base import SILENT, Reporter, Unit
+from wmbench.sim.landmarks import MAP_VERSION
+from wmbench.sim.noise import PARAMS, draw_run, run_seed_sequence, stack_world
+from wmbench.store.store import Store
+
+DATA_SCHEMA = 1
+SENSOR_RANGE = 6.0  # m
+# Domain randomization per trajectory (SPEC section 4): (lo, hi), integers inclusive.
+RANDOMIZATION: dict[str, tuple[float, float]] = {
+    "sig_v": (0.02, 0.05), "sig_w": (0.02, 0.05), "slip": (0.82, 1.0),
+    "gyro_bias": (-0.15, 0.15), "sig_r": (0.05, 0.35), "sig_b": (0.03, 0.18),
+    "dropout_len": (6, 27), "dropout_period": (30, 69), "n_landmarks": (2, 8),
+}
+INTEGER_PARAMS = ("dropout_len", "dropout_period", "n_landmarks")
+CONTROLLER = "pure_pursuit"
+
+
+def dataset_unit(split: str, n: int, steps: int, timing: str,
+                 carving: dict[str, Any] | None, carve_stream: str | None) -> Unit:
+    """A dataset artifact: ``n`` expert trajectories of ``steps`` steps, carved or not."""
+    if split not in ("train", "val"):
+        raise ValueError(split)
+    cfg = {"protocol": "learned-data", "split": split, "trajectories": n, "steps": steps,
+           "timing": timing, "controller": CONTROLLER, "randomization": RANDOMIZATION,
+           "expert_path": "randomized", "sensor_range": SENSOR_RANGE,
+           "carving": carving, "carve_stream": carve_stream,
+           "landmark_map": MAP_VERSION, "data_schema": DATA_SCHEMA}
+    what = f"+{carve_stream}" if carve_stream else "standard"
+    return Unit("dataset", cfg, label=f"{split} {n} x {steps} steps ({what})")
+
+
+def draw_params(rng: np.random.Generator) -> dict[str, float]:
+    """One domain-randomized condition."""
+    out: dict[str, float] = {}
+    for p, (lo, hi) in RANDOMIZATION.items():
+        out[p] = float(rng.integers(lo, hi + 1)) if p in INTEGER_PARAMS else float(rng.uniform(lo, hi))
+    out["sensor_range"] = SENSOR_RANGE
+    return out
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Arrays of one dataset artifact. N trajectories, T steps, K landmarks."""
+
+    target: np.ndarray  # (N, T, 3) true state each estimate is scored against
+    pose0: np.ndarray  # (N, 3) true start pose (the observers' init)
+    u_odo: np.ndarray  # (N, T, 2)
+    z: np.ndarray  # (N, T, K, 2) after carving
+    mask: np.ndarray  # (N, T, K) bool, after carving
+    extra: np.ndarray  # (N, T) bool, inside the carved extra outage
+    anchors: dict[str, np.ndarray]  # "dr", "ekf": (N, T, 3) anchor estimates
+    p_diag: np.ndarray  # (N, T, 3) EKF covariance diagonal
+    params: dict[str, np.ndarray]  # per trajectory condition, (N,) each
+
+    @property
+    def n(self) -> int:
+        return self.target.shape[0]
+
+    def context(self) -> ObserverContext:
+        return ObserverContext.from_params(self.params)
+
+
+def carve(mask: np.ndarray, z: np.ndarray, carving: dict[str, Any] | None, stream: str | None,
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zero z and mask over one extra outage window in a random share of trajectories.
+
+    mask (N, T, K), z (N, T, K, 2). Returns new (mask, z, extra (N, T) bool).
+    """
+    N, T = mask.shape[:2]
+    extra = np.zeros((N, T), dtype=bool)
+    if carving is None:
+        return mask.copy(), z.copy(), extra
+    rng = np.random.default_rng(run_seed_sequence(f"curriculum:{stream}", "carve", 0))
+    chosen = np.sort(rng.permutation(N)[: int(round(carving["extra_fraction"] * N))])
+    for i in chosen:
+        if carving.get("extra_choices"):
+            length = int(rng.choice(carving["extra_choices"]))
+        else:
+            lo, hi = carving["extra_len"]
+            length = int(rng.integers(lo, hi + 1))
+        length = min(length, T)
+        start = int(rng.integers(0, T - length + 1))
+        extra[i, start: start + length] = True
+    return mask & ~extra[..., None], np.where(extra[..., None, None], 0.0, z), extra
+
+
+def simulate(unit: Unit, rep: Reporter = SILENT) -> Dataset:
+    """Generate one dataset unit's arrays (expert rollouts, carving, anchors)."""
+    cfg = unit.config
+    n, T, split = cfg["trajectories"], cfg["steps"], cfg["split"]
+    protocol = f"learned-data:{split}"
+    rows, runs = [], []
+    for i in range(n):
+        rows.append(draw_params(np.random.default_rng(run_seed_sequence(protocol, "params", i))))
+        runs.append(draw_run(rows[-1], run_seed_sequence(protocol, "run", i), T,
+                             randomize_path=True))
+    world = stack_world(rows, runs)
+    with rep.progress(f"expert {unit.label}", T) as tick:
+        log, _ = run_episodes(world, cfg["controller"], cfg["timing"], None,
+                              progress=lambda k: tick())
+    mask, z, extra = carve(log.mask, log.z, cfg["carving"], cfg["carve_stream"])
+    ctx = ObserverContext.from_params(world.params)
+    pose0 = log.states[:, 0].copy()
+    with rep.progress(f"anchors {unit.label}", 2 * T) as tick:
+        dr, _ = run_observer(DeadReckoning(), pose0, ctx, log.u_odo, z, mask,
+                             progress=lambda k: tick())
+        ekf, states = run_observer(EKF(), pose0, ctx, log.u_odo, z, mask,
+                                   keep_after=range(T), progress=lambda k: tick())
+    p_diag = np.stack([np.diagonal(states[k]["P"], axis1=1, axis2=2) for k in range(T)], 1)
+    return Dataset(target=log.target, pose0=pose0, u_odo=log.u_odo, z=z, mask=mask,
+                   extra=extra, anchors={"dr": dr, "ekf": ekf}, p_diag=p_diag,
+                   params={p: world.params[p] for p in PARAMS})
+
+
+def to_table(ds: Dataset) -> pa.Table:
+    """Per-step wide table: traj, step, targets, odometry, z/mask, anchors, P diag, params."""
+    N, T = ds.target.shape[:2]
+    K = ds.mask.shape[2]
+    cols: dict[str, Any] = {"traj": np.repeat(np.arange(N), T), "step": np.tile(np.arange(T), N)}
+    flat = lambda a: a.reshape(N * T, *a.shape[2:])  # noqa: E731
+    tg = flat(ds.target)
+    cols |= {"x_true_m": tg[:, 0], "y_true_m": tg[:, 1], "theta_true_rad": tg[:, 2]}
+    uo = flat(ds.u_odo)
+    cols |= {"v_odo": uo[:, 0], "omega_odo": uo[:, 1]}
+    z, m = flat(ds.z), flat(ds.mask)
+    for i in range(K):
+        cols[f"r{i}_m"], cols[f"b{i}_rad"], cols[f"m{i}"] = z[:, i, 0], z[:, i, 1], m[:, i]
+    cols["extra_outage"] = flat(ds.extra)
+    for a in ("dr", "ekf"):
+        p = flat(ds.anchors[a])
+        cols |= {f"{a}_x_m": p[:, 0], f"{a}_y_m": p[:, 1], f"{a}_theta_rad": p[:, 2]}
+    pd = flat(ds.p_diag)
+    cols |= {"ekf_pxx": pd[:, 0], "ekf_pyy": pd[:, 1], "ekf_ptt": pd[:, 2]}
+    for j, c in enumerate(("x0_m", "y0_m", "theta0_rad")):
+        cols[c] = np.repeat(ds.pose0[:, j], T)
+    for p, v in ds.params.items():
+        cols[p] = np.repeat(v, T)
+    return pa.table(cols)
+
+
+def from_table(t: pa.Table, unit: Unit) -> Dataset:
+    """Arrays back from a dataset artifact (validated against the unit's shape)."""
+    n, T = unit.config["trajectories"], unit.config["steps"]
+    where = f"artifact dataset/{unit.key}"
+    if t.num_rows != n * T:
+        raise WmbenchError(f"{where} is corrupted (rows {t.num_rows} != {n * T}); "
+                           "rerun with --force")
+    K = sum(1 for c in t.column_names if c.startswith("m") and c[1:].isdigit())
+    try:
+        col = lambda c: t.column(c).to_numpy().reshape(n, T)  # noqa: E731
+        st = lambda *cs: np.stack([col(c) for c in cs], -1)  # noqa: E731
+        return Dataset(
+            target=st("x_true_m", "y_true_m", "theta_true_rad"),
+            pose0=st("x0_m", "y0_m", "theta0_rad")[:, 0],
+            u_odo=st("v_odo", "omega_odo"),
+            z=np.stack([st(f"r{i}_m", f"b{i}_rad") for i in range(K)], 2),
+            mask=st(*[f"m{i}" for i in range(K)]).astype(bool),
+            extra=col("extra_outage").astype(bool),
+            anchors={a: st(f"{a}_x_m", f"{a}_y_m", f"{a}_theta_rad") for a in ("dr", "ekf")},
+            p_diag=st("ekf_pxx", "ekf_pyy", "ekf_ptt"),
+            params={p: col(p)[:, 0] for p in PARAMS},
+        )
+    except (KeyError, ValueError, pa.ArrowException) as e:
+        raise WmbenchError(f"{where} is corrupted ({str(e).splitlines()[0][:120]}); "
+                           "rerun with --force") from None
+
+
+def ensure_datasets(store: Store, units: list[Unit], force: bool = False,
+                    rep: Reporter = SILENT) -> dict[str, str]:
+    """Make sure every dataset unit is stored. Returns {key: "cached" | "computed"}."""
+    out: dict[str, str] = {}
+    for u in units:
+        if u.key in out:
+            continue
+        if store.exists("dataset", u.key) and not force:
+            store.check("dataset", u.key)
+            out[u.key] = "cached"
+            continue
+        t0 = time.perf_counter()
+        ds = simulate(u, rep)
+        table = to_table(ds)
+        store.write("dataset", u.key, table, u.config, u.inputs,
+                    wall_s=time.perf_counter() - t0,
+                    extra={"label": u.label, "extra_outage_trajectories": int(ds.extra.any(1).sum())})
+        out[u.key] = "computed"
+    return out
+
+
+def load_dataset(store: Store, unit: Unit) -> Dataset:
+    return from_table(store.read("dataset", unit.key), unit)

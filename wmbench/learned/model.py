@@ -1,0 +1,239 @@
+"""Residual networks: parameters, initialization, stacking and the sequence forward.
+
+A single model's parameters are a dict of float32 tensors without a model axis
+(``W_ih`` (F, 3H), ``b_ih`` (3H,), ...). For training, several models of one
+architecture are *stacked*: every tensor gains a leading model axis M, and input
+weights are padded to the full 42-column feature layout (rows of features a model
+does not see are zero, and so are those input columns, so they never receive a
+gradient: a padded model computes exactly what the compact one does).
+
+GRU: W_ih (F, 3H), b_ih (3H), W_rz (H, 2H), b_rz (2H), W_n (H, H), b_n (H), W_o (H, 3), b_o (3)
+SSM: W_dbc (F, 3H) = [W_d | W_B | W_C], b_dbc (3H), W_in (F, H), A_log (H), W_o (H, 3), b_o (3)
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from wmbench.learned.cells import (
+    GRUSequence,
+    LinearScan,
+    gru_loop,
+    gru_step,
+    mm_rowwise,
+    scan_loop,
+    ssm_coeffs,
+    ssm_step,
+)
+from wmbench.learned.features import all_feature_names, feature_index
+from wmbench.learned.zoo import ArchSpec
+
+VECTORS = ("b_ih", "b_rz", "b_n", "b_dbc", "A_log", "b_o")  # stored 1-D, stacked (M, 1, n)
+INPUT_WEIGHTS = ("W_ih", "W_dbc", "W_in")  # first axis = features
+
+
+def param_shapes(arch: ArchSpec, F: int) -> dict[str, tuple[int, ...]]:
+    H = arch.hidden
+    if arch.arch == "gru":
+        return {"W_ih": (F, 3 * H), "b_ih": (3 * H,), "W_rz": (H, 2 * H), "b_rz": (2 * H,),
+                "W_n": (H, H), "b_n": (H,), "W_o": (H, 3), "b_o": (3,)}
+    return {"W_dbc": (F, 3 * H), "b_dbc": (3 * H,), "W_in": (F, H), "A_log": (H,),
+            "W_o": (H, 3), "b_o": (3,)}
+
+
+def _seed_int(*parts: object) -> int:
+    h = hashlib.sha256("|".join(map(str, parts)).encode()).digest()
+    return int.from_bytes(h[:8], "little") & ((1 << 63) - 1)
+
+
+def init_generator(arch: ArchSpec, seed: int) -> torch.Generator:
+    """The init stream: depends on the network and the training seed, not the data."""
+    from wmbench.config import canonical_json
+
+    return torch.Generator().manual_seed(_seed_int("wmbench-init", canonical_json(arch.to_json()),
+                                                   seed))
+
+
+def shuffle_rng(seed: int) -> np.random.Generator:
+    """The minibatch order stream of a training seed."""
+    return np.random.default_rng(_seed_int("wmbench-shuffle", seed))
+
+
+def init_params(arch: ArchSpec, F: int, seed: int) -> dict[str, Tensor]:
+    """SPEC section 3 initialization of one model with F input features (float32).
+
+    GRU: every weight and bias U(-1/sqrt(H), 1/sqrt(H)) (PyTorch's GRU default).
+    SSM: W_d, W_B, W_C, W_in ~ N(0, 1/F); b_d = -1, b_B = b_C = 1;
+    A_log = softplus^-1(linspace(0.2, 1.5, H)). Non-selective: W_d = W_B = W_C = 0.
+    Both: readout W_o ~ N(0, readout_std^2), b_o = 0, so an untrained model is within
+    ~1e-3 of its anchor (``zero_readout`` makes it exactly the anchor).
+    """
+    g = init_generator(arch, seed)
+    H = arch.hidden
+    shapes = param_shapes(arch, F)
+    p: dict[str, Tensor] = {}
+    if arch.arch == "gru":
+        k = 1.0 / np.sqrt(H)
+        for n in ("W_ih", "W_rz", "W_n", "b_ih", "b_rz", "b_n"):
+            p[n] = (torch.rand(shapes[n], generator=g) * 2 - 1) * k
+    else:
+        std = 1.0 / np.sqrt(F)
+        p["W_dbc"] = torch.randn(shapes["W_dbc"], generator=g) * std
+        p["W_in"] = torch.randn(shapes["W_in"], generator=g) * std
+        if not arch.selective:
+            p["W_dbc"].zero_()
+        p["b_dbc"] = torch.cat([torch.full((H,), -1.0), torch.ones(H), torch.ones(H)])
+        a = torch.linspace(0.2, 1.5, H, dtype=torch.float64)
+        p["A_log"] = torch.log(torch.expm1(a)).float()
+    p["W_o"] = torch.randn(shapes["W_o"], generator=g) * arch.readout_std
+    p["b_o"] = torch.zeros(3)
+    return {n: p[n].float().contiguous() for n in shapes}
+
+
+def zero_readout(params: dict[str, Tensor]) -> dict[str, Tensor]:
+    """The same model with W_o = b_o = 0: its estimate is exactly its anchor's."""
+    return {**params, "W_o": torch.zeros_like(params["W_o"]), "b_o": torch.zeros_like(params["b_o"])}
+
+
+def check_params(params: dict[str, Tensor], arch: ArchSpec, F: int) -> str | None:
+    """None if the tensors fit (arch, F); else a short reason."""
+    want = param_shapes(arch, F)
+    if set(params) != set(want):
+        return f"tensors {sorted(params)} != expected {sorted(want)}"
+    for n, s in want.items():
+        if tuple(params[n].shape) != s:
+            if n in INPUT_WEIGHTS and tuple(params[n].shape[1:]) == s[1:]:
+                return f"feature width {params[n].shape[0]}, but the model needs {F}"
+            return f"tensor {n} has shape {tuple(params[n].shape)}, expected {s}"
+        if not torch.isfinite(params[n]).all():
+            return f"tensor {n} has non-finite values"
+    return None
+
+
+# ---------------------------------------------------------------------------- stacking
+def stack(params: list[dict[str, Tensor]], names: list[list[str]]) -> dict[str, Tensor]:
+    """Stack single models (compact feature rows ``names[m]``) into padded (M, ...) tensors."""
+    full = len(all_feature_names())
+    out: dict[str, Tensor] = {}
+    for n in params[0]:
+        parts = []
+        for p, nm in zip(params, names, strict=True):
+            t = p[n]
+            if n in INPUT_WEIGHTS:
+                pad = t.new_zeros((full, t.shape[1]))
+                pad[torch.from_numpy(feature_index(nm))] = t
+                t = pad
+            parts.append(t[None] if n not in VECTORS else t[None, None])
+        out[n] = torch.cat(parts).contiguous()
+    return out
+
+
+def unstack(stacked: dict[str, Tensor], m: int, names: list[str]) -> dict[str, Tensor]:
+    """Model m back to compact tensors (a copy)."""
+    idx = torch.from_numpy(feature_index(names))
+    out = {}
+    for n, t in stacked.items():
+        t = t[m]
+        if n in VECTORS:
+            t = t[0]
+        elif n in INPUT_WEIGHTS:
+            t = t[idx]
+        out[n] = t.detach().clone().contiguous()
+    return out
+
+
+def keep_mask(names: list[list[str]]) -> Tensor:
+    """(M, 1, 1, 42) float32: 1 where model m sees the feature column."""
+    full = len(all_feature_names())
+    mk = torch.zeros((len(names), 1, 1, full))
+    for m, nm in enumerate(names):
+        mk[m, 0, 0, torch.from_numpy(feature_index(nm))] = 1.0
+    return mk
+
+
+# ---------------------------------------------------------------------------- forward
+def residual_sequence(arch: str, P: dict[str, Tensor], x: Tensor,
+                      sel: Tensor | None = None) -> Tensor:
+    """Residuals r_t for whole sequences. x (M, B, T, F) -> (M, B, T, 3).
+
+    ``sel`` (M, 1, 1): 1 for selective SSMs, 0 for the non-selective ablation (it keeps
+    W_d, W_B, W_C at zero by cutting their gradient). Uses the custom-backward
+    scans when gradients are needed, the plain loops otherwise.
+    """
+    M, B, T, F = x.shape
+    rows = x.reshape(M, B * T, F)
+    grad = torch.is_grad_enabled()
+    if arch == "gru":
+        H = P["W_n"].shape[-1]
+        gi = torch.baddbmm(P["b_ih"], rows, P["W_ih"])
+        gi = gi.view(M, B, T, 3 * H).permute(2, 0, 1, 3).contiguous()
+        fn = GRUSequence.apply if grad else gru_loop
+        hs = fn(gi, P["W_rz"], P["b_rz"], P["W_n"], P["b_n"])  # (T, M, B, H)
+        out = hs.permute(1, 2, 0, 3).reshape(M, B * T, H)
+    else:
+        H = P["W_in"].shape[-1]
+        W_dbc = P["W_dbc"] if sel is None else P["W_dbc"] * sel
+        a, b, C = ssm_coeffs(rows, W_dbc, P["b_dbc"], P["W_in"], P["A_log"])
+        tm = lambda v: v.view(M, B, T, H).permute(2, 0, 1, 3).contiguous()  # noqa: E731
+        hs = (LinearScan.apply if grad else scan_loop)(tm(a), tm(b))
+        out = hs.permute(1, 2, 0, 3).reshape(M, B * T, H) * C
+    return torch.baddbmm(P["b_o"], out, P["W_o"]).view(M, B, T, 3)
+
+
+def residual_step(arch: str, P: dict[str, Tensor], h: Tensor, x: Tensor
+                  ) -> tuple[Tensor, Tensor]:
+    """One online step: h (M, B, H), x (M, B, F) -> (h', r (M, B, 3)).
+
+    Row-wise matmuls: a run's output does not depend on the other runs in the batch,
+    bit for bit; it equals the (GEMM-based) sequence forward to float32 rounding.
+    """
+    mm = mm_rowwise
+    if arch == "gru":
+        gi = mm(P["b_ih"], x, P["W_ih"])
+        h = gru_step(h, gi, P["W_rz"], P["b_rz"], P["W_n"], P["b_n"], mm=mm)[0]
+        out = h
+    else:
+        a, b, C = ssm_coeffs(x, P["W_dbc"], P["b_dbc"], P["W_in"], P["A_log"], mm=mm)
+        h = ssm_step(h, a, b)
+        out = C * h
+    return h, mm(P["b_o"], out, P["W_o"])
+
+
+def as_stacked_single(params: dict[str, Tensor]) -> dict[str, Tensor]:
+    """A compact single model with a model axis of 1 (no padding), for online use."""
+    return {n: (t[None, None] if n in VECTORS else t[None]).contiguous() for n, t in params.items()}
+
+
+def loss_per_model(res: Tensor, anchor: Tensor, target: Tensor, heading_weight: float
+                   ) -> Tensor:
+    """SPEC loss per model: mean |p_est - p|^2 + w * mean(1 - cos(theta_est - theta)).
+
+    res, anchor, target (M, B, T, 3) -> (M,).
+    """
+    est = anchor + res
+    d = est[..., :2] - target[..., :2]
+    pos = (d * d).sum(-1).mean((1, 2))
+    head = (1 - torch.cos(est[..., 2] - target[..., 2])).mean((1, 2))
+    return pos + heading_weight * head
+
+
+# ---------------------------------------------------------------------------- checkpoints
+def params_to_columns(params: dict[str, Tensor]) -> dict[str, list]:
+    """Parquet columns of a checkpoint: one row per tensor (name, shape, float32 values)."""
+    names = list(params)
+    return {"tensor": names, "shape": [list(params[n].shape) for n in names],
+            "values": [params[n].detach().reshape(-1).numpy().astype(np.float32) for n in names]}
+
+
+def params_from_rows(names: list[str], shapes: list[list[int]], values: list) -> dict[str, Tensor]:
+    out = {}
+    for n, s, v in zip(names, shapes, values, strict=True):
+        arr = np.asarray(v, dtype=np.float32)
+        if int(np.prod(s)) != arr.size:
+            raise ValueError(f"tensor {n}: {arr.size} values for shape {tuple(s)}")
+        out[n] = torch.from_numpy(arr.reshape(s).copy())
+    return out

@@ -1,0 +1,102 @@
+"""The learned residual observer behind the observer protocol, and checkpoint loading.
+
+``estimate = anchor + readout(h)``: the anchor (DR or EKF) runs on its own and
+never sees the residual. State = the anchor's state under ``anchor.<key>`` plus
+the recurrent state ``h`` (B, H) float32; every leaf has the batch axis first, so
+forking is ``take_state``. One ``step`` is one batched torch call for all runs.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import numpy as np
+import pyarrow as pa
+import torch
+
+from wmbench.errors import WmbenchError
+from wmbench.learned.features import feature_names, features
+from wmbench.learned.model import as_stacked_single, check_params, params_from_rows, residual_step
+from wmbench.learned.zoo import ArchSpec, check_checkpoint_manifest
+from wmbench.observers.analytic import EKF, DeadReckoning
+from wmbench.observers.protocol import ObserverContext, State
+from wmbench.sim.geometry import wrap
+
+ANCHOR = "anchor."
+
+
+@contextmanager
+def one_thread():
+    """Run torch on one thread: the online tensors are small, and a second OpenMP thread
+    only contends (on a loaded 2-core machine a step took 30 ms instead of 0.2 ms)."""
+    n = torch.get_num_threads()
+    if n != 1:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if n != 1:
+            torch.set_num_threads(n)
+
+
+def make_anchor(anchor: str):
+    return EKF() if anchor == "ekf" else DeadReckoning()
+
+
+class ResidualObserver:
+    """A trained (or untrained) residual model as a batched, functional observer."""
+
+    def __init__(self, name: str, arch: ArchSpec, params: dict[str, torch.Tensor]):
+        self.name = name
+        self.arch = arch
+        self.features = feature_names(arch.anchor, arch.mask_features)
+        why = check_params(params, arch, len(self.features))
+        if why is not None:
+            raise WmbenchError(f"observer {name}: parameters do not fit the model ({why})")
+        self.params = {k: v.detach().float() for k, v in params.items()}
+        self._P = as_stacked_single(self.params)
+        self.anchor = make_anchor(arch.anchor)
+
+    def init(self, pose0: np.ndarray, ctx: ObserverContext) -> State:
+        a = self.anchor.init(pose0, ctx)
+        state = {ANCHOR + k: v for k, v in a.items()}
+        state["h"] = np.zeros((pose0.shape[0], self.arch.hidden), dtype=np.float32)
+        return state
+
+    def step(self, state, u_odo, z, mask):
+        a = {k[len(ANCHOR):]: v for k, v in state.items() if k.startswith(ANCHOR)}
+        a, apose = self.anchor.step(a, u_odo, z, mask)
+        p_diag = np.diagonal(a["P"], axis1=1, axis2=2) if self.arch.anchor == "ekf" else None
+        x = features(u_odo, z, mask, apose, p_diag, self.features)
+        with torch.no_grad(), one_thread():
+            h, r = residual_step(self.arch.arch, self._P, torch.from_numpy(state["h"])[None],
+                                 torch.from_numpy(x)[None])
+        pose = apose + r[0].numpy().astype(np.float64)
+        pose[:, 2] = wrap(pose[:, 2])
+        new = {ANCHOR + k: v for k, v in a.items()}
+        new["h"] = h[0].numpy()
+        return new, pose
+
+
+def read_checkpoint(store, key: str, name: str = "") -> tuple[ArchSpec, dict[str, torch.Tensor],
+                                                              dict]:
+    """(arch, params, manifest) of a checkpoint artifact; WmbenchError if it does not fit."""
+    what = f"checkpoint/{key}" + (f" ({name})" if name else "")
+    arch, man = check_checkpoint_manifest(store, key, name)
+    want = feature_names(arch.anchor, arch.mask_features)
+    t = store.read("checkpoint", key)
+    try:
+        params = params_from_rows(t.column("tensor").to_pylist(), t.column("shape").to_pylist(),
+                                  t.column("values").to_pylist())
+    except (KeyError, ValueError, pa.ArrowException) as e:
+        raise WmbenchError(f"{what} is corrupted ({str(e).splitlines()[0][:120]}); "
+                           "retrain with --force") from None
+    why = check_params(params, arch, len(want))
+    if why is not None:
+        raise WmbenchError(f"{what} does not fit the model: {why}; retrain with --force")
+    return arch, params, man
+
+
+def load_observer(store, key: str, name: str) -> ResidualObserver:
+    arch, params, _ = read_checkpoint(store, key, name)
+    return ResidualObserver(name, arch, params)

@@ -1,0 +1,402 @@
+"""Training of the residual observers: datasets -> stacked training -> checkpoints.
+
+Models that share an architecture and a dataset size train *together*: their
+parameters are stacked on a leading model axis and one batched forward/backward
+serves all of them. Each model keeps its own data (its curriculum and anchor),
+its own minibatch order (from its seed), its own global grad-norm clip and its
+own Adam moments and learning rate, so stacking changes no model's arithmetic:
+a model trained alone or in a stack gets the same weights (tests check this).
+Independent stacks run in parallel worker processes (one torch thread each).
+
+Artifacts: ``checkpoint`` (one row per tensor) and ``train_history`` (one row per
+epoch), both under the checkpoint key.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from wmbench.learned.datasets import Dataset, ensure_datasets, load_dataset
+from wmbench.learned.features import feature_names, full_features
+from wmbench.learned.zoo import ModelEntry, checkpoint_unit, dataset_unit
+from wmbench.runs.base import SILENT, Reporter, Unit
+from wmbench.store.store import Store
+
+ADAM_BETAS = (0.9, 0.999)
+ADAM_EPS = 1e-8
+CLIP_EPS = 1e-6  # as torch.nn.utils.clip_grad_norm_
+
+
+class TrainReporter(Reporter):
+    """Reporter with per-epoch events. The default is silent."""
+
+    def epoch(self, name: str, epoch: int, epochs: int, train_loss: float, val_loss: float,
+              best: bool) -> None:
+        pass
+
+    def started(self, names: list[str], epochs: int) -> None:
+        pass
+
+
+SILENT_TRAIN = TrainReporter()
+
+
+@dataclass(frozen=True)
+class Job:
+    entry: ModelEntry
+    unit: Unit  # checkpoint
+    train: Unit  # dataset
+    val: Unit  # dataset
+
+    @property
+    def name(self) -> str:
+        return self.entry.name
+
+    @property
+    def key(self) -> str:
+        return self.unit.key
+
+
+def make_job(entry: ModelEntry) -> Job:
+    return Job(entry, checkpoint_unit(entry), dataset_unit(entry, "train"),
+               dataset_unit(entry, "val"))
+
+
+@dataclass
+class TrainStatus:
+    job: Job
+    status: str  # cached | computed | missing | forced
+    best_epoch: int | None = None
+    best_val: float | None = None
+    init_val: float | None = None
+    wall_s: float | None = None
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+
+def checkpoint_present(store: Store, key: str) -> bool:
+    return store.exists("checkpoint", key) and store.exists("train_history", key)
+
+
+def plan_jobs(store: Store, entries: Sequence[ModelEntry], force: bool
+              ) -> tuple[list[Job], list[Job]]:
+    """(cached, todo) jobs; distinct names with one key train once."""
+    jobs: dict[str, Job] = {}
+    for e in entries:
+        jobs.setdefault(make_job(e).key, make_job(e))
+    cached, todo = [], []
+    for j in jobs.values():
+        if checkpoint_present(store, j.key) and not force:
+            store.check("checkpoint", j.key)
+            store.check("train_history", j.key)
+            cached.append(j)
+        else:
+            todo.append(j)
+    return cached, todo
+
+
+def cached_status(store: Store, job: Job) -> TrainStatus:
+    man = store.manifest("checkpoint", job.key)
+    return TrainStatus(job, "cached", man.get("best_epoch"), man.get("best_val_loss"),
+                       man.get("init_val_loss"), man.get("wall_s"))
+
+
+# ---------------------------------------------------------------------------- grouping
+def _group_key(j: Job) -> tuple:
+    e = j.entry
+    return (e.arch.arch, e.arch.hidden, e.curriculum.n_train, e.curriculum.n_val, e.data.steps,
+            e.train.epochs, e.train.batch, e.train.heading_weight, e.train.dtype)
+
+
+def estimated_cost(group: Sequence[Job]) -> float:
+    """Relative wall time of a stack (from benchmarks/bench_train.py measurements)."""
+    e = group[0].entry
+    batches = e.train.epochs * math.ceil(e.curriculum.n_train / e.train.batch)
+    per_model = 1.6 if e.arch.arch == "gru" else 1.0
+    return batches * e.data.steps * (1.0 + per_model * len(group))
+
+
+def make_groups(jobs: Sequence[Job], workers: int = 1, max_stack: int = 16) -> list[list[Job]]:
+    """Stacks of jobs that can share a forward, largest first; split so workers stay busy."""
+    groups: dict[tuple, list[Job]] = {}
+    for j in jobs:
+        groups.setdefault(_group_key(j), []).append(j)
+    out = []
+    for g in groups.values():
+        for i in range(0, len(g), max_stack):
+            out.append(g[i: i + max_stack])
+    while len(out) < workers and max(len(g) for g in out) > 1:
+        out.sort(key=estimated_cost, reverse=True)
+        big = next(g for g in out if len(g) > 1)
+        out.remove(big)
+        half = (len(big) + 1) // 2
+        out += [big[:half], big[half:]]
+    return sorted(out, key=estimated_cost, reverse=True)
+
+
+# ---------------------------------------------------------------------------- training
+def _tensors(ds: Dataset, anchor: str, names: list[str]):
+    """Padded features (N, T, 42) with unseen columns zeroed, anchor and target, float32."""
+    import torch
+
+    from wmbench.learned.features import feature_index
+
+    x = full_features(ds.u_odo, ds.z, ds.mask, ds.anchors[anchor],
+                      ds.p_diag if anchor == "ekf" else None)
+    keep = np.zeros(x.shape[-1], dtype=bool)
+    keep[feature_index(names)] = True
+    x[..., ~keep] = 0.0
+    return (torch.from_numpy(x), torch.from_numpy(ds.anchors[anchor].astype(np.float32)),
+            torch.from_numpy(ds.target.astype(np.float32)))
+
+
+def train_stack(jobs: Sequence[Job], data: dict[str, Dataset], on_epoch=None
+                ) -> list[dict[str, Any]]:
+    """Train a stack of compatible jobs together. Returns one result dict per job.
+
+    ``data`` maps dataset keys to arrays; ``on_epoch(name, epoch, epochs, train, val, best)``.
+    """
+    import torch
+
+    from wmbench.learned.model import (
+        init_params,
+        loss_per_model,
+        residual_sequence,
+        shuffle_rng,
+        stack,
+        unstack,
+    )
+
+    t0 = time.perf_counter()
+    e0 = jobs[0].entry
+    arch = e0.arch.arch
+    M = len(jobs)
+    names = [feature_names(j.entry.arch.anchor, j.entry.arch.mask_features) for j in jobs]
+    cache: dict[tuple, tuple] = {}
+
+    def tensors(key: str, j: Job, nm: list[str]):
+        ck = (key, j.entry.arch.anchor, tuple(nm))
+        if ck not in cache:
+            cache[ck] = _tensors(data[key], j.entry.arch.anchor, nm)
+        return cache[ck]
+
+    train_t = [tensors(j.train.key, j, nm) for j, nm in zip(jobs, names, strict=True)]
+    val_t = [tensors(j.val.key, j, nm) for j, nm in zip(jobs, names, strict=True)]
+    xv, av, yv = (torch.stack([v[i] for v in val_t]) for i in range(3))
+    P = stack([init_params(j.entry.arch, len(nm), j.entry.seed) for j, nm in
+               zip(jobs, names, strict=True)], names)
+    for p in P.values():
+        p.requires_grad_(True)
+    sel = None
+    if arch == "ssm":
+        sel = torch.tensor([1.0 if j.entry.arch.selective else 0.0 for j in jobs]).view(M, 1, 1)
+    lr = torch.tensor([j.entry.train.lr for j in jobs], dtype=torch.float32)
+    clip = torch.tensor([j.entry.train.grad_clip for j in jobs], dtype=torch.float32)
+    hw = e0.train.heading_weight
+    m1 = {n: torch.zeros_like(p) for n, p in P.items()}
+    m2 = {n: torch.zeros_like(p) for n, p in P.items()}
+    rngs = [shuffle_rng(j.entry.seed) for j in jobs]
+    N, batch, epochs = e0.curriculum.n_train, e0.train.batch, e0.train.epochs
+    b1, b2 = ADAM_BETAS
+
+    def bcast(v: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+        return v.view(M, *([1] * (like.dim() - 1)))
+
+    def validate() -> torch.Tensor:
+        with torch.no_grad():
+            return loss_per_model(residual_sequence(arch, P, xv, sel), av, yv, hw)
+
+    init_val = validate()
+    best_val = torch.full((M,), math.inf)
+    best_epoch = [0] * M
+    best = {n: p.detach().clone() for n, p in P.items()}
+    history: list[list[dict[str, Any]]] = [[{"epoch": 0, "train_loss": None,
+                                             "val_loss": float(init_val[m]), "best": False,
+                                             "wall_s": 0.0}] for m in range(M)]
+    step = 0
+    for epoch in range(1, epochs + 1):
+        perms = [r.permutation(N) for r in rngs]
+        tr_sum = torch.zeros(M, dtype=torch.float64)
+        for lo in range(0, N, batch):
+            idx = [torch.from_numpy(p[lo: lo + batch]) for p in perms]
+            x = torch.stack([t[0][i] for t, i in zip(train_t, idx, strict=True)])
+            anc = torch.stack([t[1][i] for t, i in zip(train_t, idx, strict=True)])
+            tgt = torch.stack([t[2][i] for t, i in zip(train_t, idx, strict=True)])
+            for p in P.values():
+                p.grad = None
+            loss = loss_per_model(residual_sequence(arch, P, x, sel), anc, tgt, hw)
+            loss.sum().backward()
+            with torch.no_grad():
+                sq = sum(p.grad.pow(2).reshape(M, -1).sum(1) for p in P.values())
+                coef = (clip / (sq.sqrt() + CLIP_EPS)).clamp(max=1.0)
+                step += 1
+                bc1, bc2 = 1 - b1**step, 1 - b2**step
+                for n, p in P.items():
+                    g = p.grad * bcast(coef, p)
+                    m1[n].mul_(b1).add_(g, alpha=1 - b1)
+                    m2[n].mul_(b2).addcmul_(g, g, value=1 - b2)
+                    denom = (m2[n].sqrt() / math.sqrt(bc2)).add_(ADAM_EPS)
+                    p.sub_(bcast(lr / bc1, p) * m1[n] / denom)
+            tr_sum += loss.detach().double() * len(idx[0])
+        val = validate()
+        improved = val < best_val
+        with torch.no_grad():
+            for n, p in P.items():
+                best[n][improved] = p.detach()[improved]
+        wall = time.perf_counter() - t0
+        for m in range(M):
+            if improved[m]:
+                best_val[m], best_epoch[m] = val[m], epoch
+            history[m].append({"epoch": epoch, "train_loss": float(tr_sum[m] / N),
+                               "val_loss": float(val[m]), "best": bool(improved[m]),
+                               "wall_s": round(wall, 3)})
+            if on_epoch is not None:
+                on_epoch(jobs[m].name, epoch, epochs, float(tr_sum[m] / N), float(val[m]),
+                         bool(improved[m]))
+    wall = time.perf_counter() - t0
+    out = []
+    for m, j in enumerate(jobs):
+        params = unstack(best, m, names[m])
+        out.append({"key": j.key, "params": {n: t.numpy() for n, t in params.items()},
+                    "history": history[m], "best_epoch": best_epoch[m],
+                    "best_val": float(best_val[m]), "init_val": float(init_val[m]),
+                    "wall_s": wall / M, "stack": [jj.name for jj in jobs]})
+    return out
+
+
+# ---------------------------------------------------------------------------- workers
+_QUEUE = None
+
+
+def _worker_init(queue) -> None:
+    global _QUEUE
+    import torch
+
+    torch.set_num_threads(1)
+    _QUEUE = queue
+
+
+def _stack_in_worker(store_root: str, jobs: list[Job]) -> list[dict[str, Any]]:
+    store = Store(store_root)
+    data = {}
+    for j in jobs:
+        for u in (j.train, j.val):
+            if u.key not in data:
+                data[u.key] = load_dataset(store, u)
+
+    def on_epoch(*args):
+        if _QUEUE is not None:
+            _QUEUE.put(args)
+
+    return train_stack(jobs, data, on_epoch)
+
+
+def default_workers() -> int:
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def _write(store: Store, job: Job, res: dict[str, Any]) -> TrainStatus:
+    import torch
+
+    from wmbench.learned.model import params_to_columns
+
+    cols = params_to_columns({n: torch.from_numpy(v) for n, v in res["params"].items()})
+    table = pa.table({"tensor": pa.array(cols["tensor"], pa.string()),
+                      "shape": pa.array(cols["shape"], pa.list_(pa.int64())),
+                      "values": pa.array(cols["values"], pa.list_(pa.float32()))})
+    hist = pa.table({
+        "model": [job.name] * len(res["history"]),
+        "epoch": pa.array([h["epoch"] for h in res["history"]], pa.int64()),
+        "train_loss": pa.array([h["train_loss"] for h in res["history"]], pa.float64()),
+        "val_loss": pa.array([h["val_loss"] for h in res["history"]], pa.float64()),
+        "best": pa.array([h["best"] for h in res["history"]], pa.bool_()),
+        "wall_s": pa.array([h["wall_s"] for h in res["history"]], pa.float64()),
+    })
+    F = len(job.unit.config["features"])
+    extra = {"label": job.name, "model": job.name, "best_epoch": res["best_epoch"],
+             "best_val_loss": res["best_val"], "init_val_loss": res["init_val"],
+             "feature_width": F, "n_params": int(sum(v.size for v in res["params"].values())),
+             "trained_with": res["stack"]}
+    store.write("train_history", job.key, hist, job.unit.config, job.unit.inputs,
+                wall_s=res["wall_s"], extra=extra)
+    store.write("checkpoint", job.key, table, job.unit.config, job.unit.inputs,
+                wall_s=res["wall_s"], extra=extra)
+    return TrainStatus(job, "computed", res["best_epoch"], res["best_val"], res["init_val"],
+                       res["wall_s"], res["history"])
+
+
+def train_models(store: Store, entries: Sequence[ModelEntry], force: bool = False,
+                 workers: int | None = None, rep: Reporter = SILENT) -> list[TrainStatus]:
+    """Train every entry that has no checkpoint yet (cache hit otherwise), in parallel stacks."""
+    cached, todo = plan_jobs(store, entries, force)
+    out = [cached_status(store, j) for j in cached]
+    if not todo:
+        return out
+    ds_units = list({u.key: u for j in todo for u in (j.train, j.val)}.values())
+    ensure_datasets(store, ds_units, force, rep)
+    workers = default_workers() if workers is None else max(1, int(workers))
+    groups = make_groups(todo, workers)
+    workers = min(workers, len(groups))
+    on_epoch = getattr(rep, "epoch", None)
+    if hasattr(rep, "started"):
+        rep.started([j.name for g in groups for j in g], todo[0].entry.train.epochs)
+    by_key = {j.key: j for j in todo}
+    if workers == 1:
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # the arithmetic of the worker processes, bit for bit
+        try:
+            for g in groups:
+                data = {u.key: load_dataset(store, u) for j in g for u in (j.train, j.val)}
+                for res in train_stack(g, data, on_epoch):
+                    out.append(_write(store, by_key[res["key"]], res))
+        finally:
+            torch.set_num_threads(threads)
+        return out
+    return out + _train_parallel(store, groups, workers, on_epoch, by_key)
+
+
+def _train_parallel(store, groups, workers, on_epoch, by_key) -> list[TrainStatus]:
+    import multiprocessing as mp
+    import queue as queue_mod
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("spawn")  # fork after torch/OpenMP init can hang
+    q = ctx.Queue()
+    out = []
+
+    def drain():
+        while True:
+            try:
+                ev = q.get_nowait()
+            except (queue_mod.Empty, OSError, ValueError):
+                return
+            if on_epoch is not None:
+                on_epoch(*ev)
+
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                             initargs=(q,))
+    try:
+        pending = {ex.submit(_stack_in_worker, str(store.root), g) for g in groups}
+        while pending:
+            done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            drain()
+            for f in done:
+                for res in f.result():
+                    out.append(_write(store, by_key[res["key"]], res))
+        drain()
+    except BaseException:
+        for p in list(getattr(ex, "_processes", {}).values()):
+            p.terminate()
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+    return out

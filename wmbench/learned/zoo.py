@@ -1,0 +1,452 @@
+"""The model zoo of ``configs/models.toml``: names, curricula, groups, artifact units.
+
+Light on purpose (tomllib only at import time): the observer registry imports this
+module to list and resolve learned names without importing torch. A name is
+``BASE[+CURRICULUM][@SEED]`` (see configs/models.toml and docs/learned.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from wmbench.config import CONFIG_DIR
+from wmbench.errors import WmbenchError
+
+LEARNED_SCHEMA = 1  # bump when features, cells or the training loop change meaning
+INFERENCE_VERSION = 2  # bump when the online step's arithmetic changes (observer keys only)
+ARCHS = ("gru", "ssm")
+ANCHORS = ("dr", "ekf")
+TIMINGS = ("paper", "causal")
+
+
+def default_models_path() -> Path:
+    """$WMBENCH_MODELS if set, else configs/models.toml (read at call time)."""
+    return Path(os.environ.get("WMBENCH_MODELS") or CONFIG_DIR / "models.toml")
+
+
+# ---------------------------------------------------------------------------- specs
+@dataclass(frozen=True)
+class ArchSpec:
+    """The network: recurrent cell, anchor observer, width, ablation flags."""
+
+    arch: str  # gru | ssm
+    anchor: str  # dr | ekf
+    hidden: int = 32
+    selective: bool = True  # ssm only: False = delta, B, C are their biases only
+    mask_features: bool = True  # False = drop the per-landmark mask and any-landmark flag
+    readout_std: float = 1e-3
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """Optimizer and loss (SPEC section 3); identical for every model but the lr."""
+
+    epochs: int = 32
+    batch: int = 24
+    lr: float = 3e-3
+    grad_clip: float = 5.0
+    heading_weight: float = 0.5
+    optimizer: str = "adam"  # torch.optim.Adam defaults: betas (0.9, 0.999), eps 1e-8
+    dtype: str = "float32"
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Curriculum:
+    """A training distribution: trajectory counts and the extra outage carved in."""
+
+    name: str
+    suffix: str
+    n_train: int
+    n_val: int
+    extra_fraction: float = 0.0
+    extra_len: tuple[int, int] | None = None  # inclusive integer range
+    extra_choices: tuple[int, ...] | None = None
+    description: str = ""
+
+    def carving(self) -> dict[str, Any] | None:
+        """What the curriculum does to standard trajectories (None: nothing)."""
+        if self.extra_fraction <= 0:
+            return None
+        return {"extra_fraction": self.extra_fraction,
+                "extra_len": list(self.extra_len) if self.extra_len else None,
+                "extra_choices": list(self.extra_choices) if self.extra_choices else None}
+
+
+@dataclass(frozen=True)
+class DataSettings:
+    steps: int = 200
+    timing: str = "paper"
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    """One trainable model: canonical name, network, curriculum, seed, optimizer."""
+
+    name: str
+    base: str
+    arch: ArchSpec
+    curriculum: Curriculum
+    seed: int
+    train: TrainSettings
+    data: DataSettings
+    description: str = ""
+
+    def train_command(self) -> str:
+        return f"wmbench train --model {self.name}"
+
+
+# ---------------------------------------------------------------------------- the zoo
+_NAME = re.compile(r"^(?P<base>[A-Za-z0-9_\-]+?)(?:\+(?P<cur>[A-Za-z0-9_\-]+))?(?:@(?P<seed>\d+))?$")
+
+
+@dataclass(frozen=True)
+class Zoo:
+    bases: dict[str, tuple[ArchSpec, str]]  # name -> (spec, description)
+    curricula: dict[str, Curriculum]
+    groups: dict[str, list[str]]
+    defaults: dict[str, Any]
+    source: str
+
+    @property
+    def default_curriculum(self) -> Curriculum:
+        return self.curricula[self.defaults["curriculum"]]
+
+    def curriculum(self, name: str) -> Curriculum:
+        for c in self.curricula.values():
+            if name in (c.name, c.suffix) and name:
+                return c
+        raise WmbenchError(f"unknown curriculum {name!r}; known: "
+                           + ", ".join(f"{c.name} (+{c.suffix})" if c.suffix else c.name
+                                       for c in self.curricula.values()))
+
+    def parse(self, name: str) -> tuple[str, str | None, int | None] | None:
+        """'gru_ekf+lb@1' -> ('gru_ekf', 'lb', 1); None if BASE is not a model here."""
+        m = _NAME.match(name.strip())
+        if m is None or m.group("base") not in self.bases:
+            return None
+        seed = m.group("seed")
+        return m.group("base"), m.group("cur"), None if seed is None else int(seed)
+
+    def entry(self, name: str, curriculum: str | None = None, seed: int | None = None
+              ) -> ModelEntry:
+        """Resolve one model name (plus optional overrides) to its entry."""
+        parsed = self.parse(name)
+        if parsed is None:
+            raise WmbenchError(f"unknown model {name!r}; known: {', '.join(self.bases)} "
+                               f"(+curriculum, @seed); groups: {', '.join(self.groups)}")
+        base, cur_name, name_seed = parsed
+        if cur_name is not None and curriculum is not None and \
+                self.curriculum(cur_name) != self.curriculum(curriculum):
+            raise WmbenchError(f"model {name!r} names curriculum {cur_name!r} but "
+                               f"--curriculum says {curriculum!r}")
+        if name_seed is not None and seed is not None and name_seed != seed:
+            raise WmbenchError(f"model {name!r} names seed {name_seed} but --seed says {seed}")
+        cur = self.curriculum(cur_name or curriculum) if (cur_name or curriculum) \
+            else self.default_curriculum
+        s = name_seed if name_seed is not None else (seed if seed is not None else 0)
+        if not 0 <= s < 2**31:
+            raise WmbenchError(f"seed must be in 0..2^31-1, got {s}")
+        arch, desc = self.bases[base]
+        canon = base + (f"+{cur.suffix}" if cur.name != self.default_curriculum.name else "") \
+            + (f"@{s}" if s else "")
+        d = self.defaults
+        train = TrainSettings(epochs=d["epochs"], batch=d["batch"], grad_clip=d["grad_clip"],
+                              heading_weight=d["heading_weight"],
+                              lr=d["lr_dr"] if arch.anchor == "dr" else d["lr_ekf"])
+        return ModelEntry(canon, base, arch, cur, s, train,
+                          DataSettings(steps=d["steps"], timing=d["timing"]), desc)
+
+    def resolve(self, spec: str | list[str]) -> list[ModelEntry]:
+        """Names and groups, comma-separated -> entries (duplicates dropped, order kept)."""
+        items = spec if isinstance(spec, list) else spec.split(",")
+        items = [s.strip() for s in items if s.strip()]
+        if not items:
+            raise WmbenchError("no models given")
+        out: dict[str, ModelEntry] = {}
+        for item in items:
+            for n in self.expand(item):
+                e = self.entry(n)
+                out.setdefault(e.name, e)
+        return list(out.values())
+
+    def expand(self, item: str, depth: int = 0) -> list[str]:
+        if depth > 8:
+            raise WmbenchError(f"model group {item!r} nests too deeply (cycle?)")
+        if item in self.groups:
+            return [n for sub in self.groups[item] for n in self.expand(sub, depth + 1)]
+        return [item]
+
+    def names(self) -> list[str]:
+        """Base names plus every name some group lists (canonical), in file order."""
+        out = list(self.bases)
+        for g in self.groups:
+            for n in self.expand(g):
+                e = self.entry(n)
+                if e.name not in out:
+                    out.append(e.name)
+        return out
+
+
+def _arch(name: str, raw: dict[str, Any], defaults: dict[str, Any], source: str) -> ArchSpec:
+    known = {"arch", "anchor", "selective", "mask_features", "description", "hidden"}
+    unknown = set(raw) - known
+    if unknown:
+        raise WmbenchError(f"{source}: [model.{name}] has unknown field(s) {sorted(unknown)}")
+    arch, anchor = raw.get("arch"), raw.get("anchor")
+    if arch not in ARCHS:
+        raise WmbenchError(f"{source}: [model.{name}] arch must be one of {ARCHS}, got {arch!r}")
+    if anchor not in ANCHORS:
+        raise WmbenchError(f"{source}: [model.{name}] anchor must be one of {ANCHORS}, "
+                           f"got {anchor!r}")
+    sel = raw.get("selective", True)
+    if not isinstance(sel, bool) or (arch == "gru" and not sel):
+        raise WmbenchError(f"{source}: [model.{name}] selective=false applies to ssm only")
+    mf = raw.get("mask_features", True)
+    if not isinstance(mf, bool):
+        raise WmbenchError(f"{source}: [model.{name}] mask_features must be true or false")
+    hidden = raw.get("hidden", defaults["hidden"])
+    if not isinstance(hidden, int) or not 1 <= hidden <= 1024:
+        raise WmbenchError(f"{source}: [model.{name}] hidden must be in 1..1024")
+    return ArchSpec(arch=arch, anchor=anchor, hidden=hidden, selective=sel, mask_features=mf,
+                    readout_std=float(defaults["readout_std"]))
+
+
+def _curriculum(name: str, raw: dict[str, Any], source: str) -> Curriculum:
+    where = f"{source}: [curriculum.{name}]"
+    known = {"suffix", "train", "val", "extra_fraction", "extra_len", "extra_choices",
+             "description"}
+    if set(raw) - known:
+        raise WmbenchError(f"{where} has unknown field(s) {sorted(set(raw) - known)}")
+    n_train, n_val = raw.get("train"), raw.get("val")
+    for f, v in (("train", n_train), ("val", n_val)):
+        if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= 100_000:
+            raise WmbenchError(f"{where} {f} must be a trajectory count in 1..100000")
+    frac = raw.get("extra_fraction", 0.0)
+    if not isinstance(frac, (int, float)) or not 0 <= frac <= 1:
+        raise WmbenchError(f"{where} extra_fraction must be in [0, 1]")
+    ln, ch = raw.get("extra_len"), raw.get("extra_choices")
+    if frac > 0 and (ln is None) == (ch is None):
+        raise WmbenchError(f"{where} needs exactly one of extra_len or extra_choices")
+    if ln is not None and (not isinstance(ln, list) or len(ln) != 2
+                           or not all(isinstance(v, int) and v >= 1 for v in ln) or ln[0] > ln[1]):
+        raise WmbenchError(f"{where} extra_len must be [lo, hi] with 1 <= lo <= hi")
+    if ch is not None and (not isinstance(ch, list) or not ch
+                           or not all(isinstance(v, int) and v >= 1 for v in ch)):
+        raise WmbenchError(f"{where} extra_choices must be a list of positive integers")
+    suffix = raw.get("suffix", name)
+    if not isinstance(suffix, str) or not re.fullmatch(r"[A-Za-z0-9_\-]*", suffix):
+        raise WmbenchError(f"{where} suffix must be letters, digits, _ or -")
+    return Curriculum(name=name, suffix=suffix, n_train=n_train, n_val=n_val,
+                      extra_fraction=float(frac) if ln or ch else 0.0,
+                      extra_len=tuple(ln) if ln else None,
+                      extra_choices=tuple(ch) if ch else None,
+                      description=str(raw.get("description", "")))
+
+
+_DEFAULTS = {"curriculum": "standard-200", "hidden": 32, "readout_std": 1e-3, "epochs": 32,
+             "batch": 24, "grad_clip": 5.0, "lr_dr": 4e-3, "lr_ekf": 3e-3,
+             "heading_weight": 0.5, "steps": 200, "timing": "paper"}
+
+
+def parse_zoo(raw: dict[str, Any], source: str = "<models>") -> Zoo:
+    """Validate the parsed models TOML."""
+    d = dict(_DEFAULTS)
+    given = raw.get("defaults") or {}
+    if set(given) - set(_DEFAULTS):
+        raise WmbenchError(f"{source}: [defaults] has unknown field(s) "
+                           f"{sorted(set(given) - set(_DEFAULTS))}")
+    d.update(given)
+    for f in ("epochs", "batch", "steps", "hidden"):
+        if not isinstance(d[f], int) or isinstance(d[f], bool) or d[f] < 1:
+            raise WmbenchError(f"{source}: [defaults] {f} must be a positive integer")
+    if d["steps"] < 20:
+        raise WmbenchError(f"{source}: [defaults] steps must be >= 20")
+    for f in ("lr_dr", "lr_ekf", "grad_clip", "readout_std", "heading_weight"):
+        if not isinstance(d[f], (int, float)) or not d[f] >= 0:
+            raise WmbenchError(f"{source}: [defaults] {f} must be a number >= 0")
+    if d["timing"] not in TIMINGS:
+        raise WmbenchError(f"{source}: [defaults] timing must be one of {TIMINGS}")
+    curricula = {n: _curriculum(n, t, source) for n, t in (raw.get("curriculum") or {}).items()}
+    if d["curriculum"] not in curricula:
+        raise WmbenchError(f"{source}: default curriculum {d['curriculum']!r} is not defined")
+    suffixes = [c.suffix for c in curricula.values()]
+    if len(set(suffixes)) != len(suffixes):
+        raise WmbenchError(f"{source}: curriculum suffixes must be unique")
+    bases = {}
+    for n, t in (raw.get("model") or {}).items():
+        if not re.fullmatch(r"[A-Za-z0-9_\-]+", n):
+            raise WmbenchError(f"{source}: model name {n!r} may use letters, digits, _ and -")
+        bases[n] = (_arch(n, t, d, source), str(t.get("description", "")))
+    if not bases:
+        raise WmbenchError(f"{source}: no [model.*] tables")
+    groups = raw.get("group") or {}
+    for g, members in groups.items():
+        if not isinstance(members, list) or not all(isinstance(m, str) for m in members):
+            raise WmbenchError(f"{source}: group {g!r} must be a list of names")
+        if g in bases:
+            raise WmbenchError(f"{source}: group {g!r} clashes with a model name")
+    zoo = Zoo(bases=bases, curricula=curricula, groups={k: list(v) for k, v in groups.items()},
+              defaults=d, source=source)
+    for g in groups:  # fail at load time, not at first use
+        zoo.resolve(g)
+    return zoo
+
+
+@functools.lru_cache(maxsize=8)
+def _load_cached(path: str, mtime_ns: int) -> Zoo:
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise WmbenchError(f"malformed TOML in {path}: {e}") from None
+    except OSError as e:
+        raise WmbenchError(f"cannot read {path}: {e}") from None
+    return parse_zoo(raw, source=path)
+
+
+def load_zoo(path: str | Path | None = None) -> Zoo:
+    """Parse and validate a models TOML (default: $WMBENCH_MODELS or configs/models.toml)."""
+    p = Path(path) if path is not None else default_models_path()
+    try:
+        mtime = p.stat().st_mtime_ns
+    except OSError:
+        raise WmbenchError(f"models file not found: {p}") from None
+    return _load_cached(str(p), mtime)
+
+
+# ---------------------------------------------------------------------------- units
+def dataset_unit(entry: ModelEntry, split: str):
+    """The ``dataset`` artifact unit of an entry's training or validation set."""
+    from wmbench.learned.datasets import dataset_unit as _unit
+
+    cur = entry.curriculum
+    if split == "train":
+        carving = cur.carving()
+        return _unit("train", cur.n_train, entry.data.steps, entry.data.timing, carving,
+                     cur.name if carving else None)
+    return _unit("val", cur.n_val, entry.data.steps, entry.data.timing, None, None)
+
+
+def checkpoint_unit(entry: ModelEntry):
+    """The ``checkpoint`` unit: hash of (network, optimizer, seed, features, dataset keys)."""
+    from wmbench.learned.features import feature_names
+    from wmbench.runs.base import Unit
+
+    cfg = {"protocol": "train", "arch": entry.arch.to_json(), "train": entry.train.to_json(),
+           "seed": entry.seed, "features": feature_names(entry.arch.anchor,
+                                                         entry.arch.mask_features),
+           "learned_schema": LEARNED_SCHEMA}
+    inputs = {"train": dataset_unit(entry, "train").key, "val": dataset_unit(entry, "val").key}
+    return Unit("checkpoint", cfg, inputs=inputs, label=entry.name)
+
+
+# ---------------------------------------------------------------------------- registry
+def _store_hint(store) -> str:
+    from wmbench.store.store import default_root
+
+    root = Path(store.root)
+    return "" if root == default_root() else f"--store {root} "
+
+
+def resolve_observer(name: str, store: Any = None):
+    """Registry provider: a learned name -> ObserverSpec, or None if not a zoo name."""
+    if ":" in name:  # module:Class, the registry's own fallback
+        return None
+    zoo = load_zoo()
+    if zoo.parse(name) is None:
+        return None
+    entry = zoo.entry(name)
+    from wmbench.observers.registry import ObserverSpec
+    from wmbench.store.store import Store
+
+    store = store if isinstance(store, Store) else Store()
+    unit = checkpoint_unit(entry)
+    if not (store.exists("checkpoint", unit.key) and store.exists("train_history", unit.key)):
+        raise WmbenchError(
+            f"no checkpoint for {entry.name} in {store.root}; run "
+            f"`wmbench {_store_hint(store)}train --model {entry.name}`"
+            + (" (or `train --zoo paper` for every model of the paper)"
+               if "paper" in zoo.groups and entry.name in
+               [e.name for e in zoo.resolve("paper")] else ""))
+    store.check("checkpoint", unit.key)
+    # The manifest is validated now (no torch import), so a checkpoint that does not fit
+    # fails before any work starts; the tensors load when a computation needs the model.
+    check_checkpoint_manifest(store, unit.key, entry.name)
+    return ObserverSpec(
+        name=entry.name, entry="wmbench.learned.observer:ResidualObserver",
+        fingerprint={"checkpoint": unit.key, "learned_schema": LEARNED_SCHEMA,
+                     "inference": INFERENCE_VERSION},
+        description=entry.description or f"{entry.arch.arch} residual on {entry.arch.anchor}",
+        loader=functools.partial(_load, store, unit.key, entry.name))
+
+
+@functools.lru_cache(maxsize=64)
+def _observer_cached(root: str, key: str, name: str):
+    from wmbench.learned.observer import load_observer
+    from wmbench.store.store import Store
+
+    # Observers keep no run state (it lives in the state dict), so one instance can serve
+    # every command of a process.
+    return load_observer(Store(root), key, name)
+
+
+def _load(store, key: str, name: str):
+    return _observer_cached(str(store.root), key, name)
+
+
+def check_checkpoint_manifest(store, key: str, name: str = "") -> tuple[ArchSpec, dict]:
+    """(arch, manifest) of a checkpoint, or WmbenchError if it does not describe this model.
+
+    Torch-free: reads the JSON manifest only (feature list, learned schema).
+    """
+    from wmbench.learned.features import feature_names
+
+    what = f"checkpoint/{key}" + (f" ({name})" if name else "")
+    man = store.manifest("checkpoint", key)
+    cfg = man.get("config") or {}
+    try:
+        arch = ArchSpec(**cfg["arch"])
+        want = feature_names(arch.anchor, arch.mask_features)
+    except (KeyError, TypeError) as e:
+        raise WmbenchError(f"{what}: manifest does not describe a model ({e}); "
+                           "retrain with --force") from None
+    if cfg.get("learned_schema") != LEARNED_SCHEMA:
+        raise WmbenchError(f"{what} was written by learned schema {cfg.get('learned_schema')}, "
+                           f"this wmbench reads {LEARNED_SCHEMA}; retrain with --force")
+    if cfg.get("features") != want:
+        raise WmbenchError(f"{what}: feature width {len(cfg.get('features') or [])} does not fit "
+                           f"the model ({len(want)} features); retrain with --force")
+    return arch, man
+
+
+def observer_names() -> list[str]:
+    try:
+        return load_zoo().names()
+    except WmbenchError:
+        return []
+
+
+def registry_provider():
+    """(resolve, names) for ``registry.register_provider``; also registers zoo groups."""
+    from wmbench.observers import registry
+
+    try:
+        zoo = load_zoo()
+        for g in zoo.groups:
+            if g not in registry.groups():
+                registry.register_group(g, [e.name for e in zoo.resolve(g)])
+    except WmbenchError:
+        pass  # reported when a learned name is asked for
+    return resolve_observer, observer_names
