@@ -3,9 +3,17 @@ VENV    ?= .venv
 PYTHON  ?= python3
 WM       = $(VENV)/bin/wmbench
 STAMP    = $(VENV)/.installed-stamp
-SEEDS   ?= 10
+DEMO_SEEDS ?= 10
 
-.PHONY: install test lint demo bench clean-store
+.PHONY: install test lint demo bench clean-store paper models sim eval eval-main \
+        eval-rollout eval-modes eval-extra errorshape rank figures report
+
+STUDY   ?= configs/paper.toml
+# SEEDS from the environment overrides the study's seeds (SEEDS=50 make paper).
+JOBS    ?= 2
+PAPER    = $(MAKE) --no-print-directory -j$(JOBS) --output-sync=target -f make/paper.mk \
+           WM=$(WM) STUDY=$(STUDY) \
+           $(if $(filter environment command,$(origin SEEDS)),SEEDS=$(SEEDS))
 
 $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
@@ -24,12 +32,17 @@ test: install
 	$(VENV)/bin/python -m pytest
 
 demo: install
-	$(WM) simulate --conditions nominal,compound --seeds $(SEEDS)
-	$(WM) replay --observers dr,ekf --conditions nominal,compound --seeds $(SEEDS)
-	$(WM) closedloop --observers dr,ekf --conditions nominal,compound --seeds $(SEEDS)
+	$(WM) simulate --conditions nominal,compound --seeds $(DEMO_SEEDS)
+	$(WM) replay --observers dr,ekf --conditions nominal,compound --seeds $(DEMO_SEEDS)
+	$(WM) closedloop --observers dr,ekf --conditions nominal,compound --seeds $(DEMO_SEEDS)
 
 bench: install
 	$(VENV)/bin/python benchmarks/bench_closedloop.py
 
 clean-store:
 	rm -rf artifacts/*/
+
+# The whole study (configs/paper.toml): train -> simulate/replay/rollout/closedloop -> rank -> report.
+paper models sim eval eval-main eval-rollout eval-modes eval-extra errorshape rank figures \
+    report: install
+	$(PAPER) $@

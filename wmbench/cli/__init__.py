@@ -7,7 +7,15 @@ from typing import Annotated
 
 import typer
 
-from wmbench.cli import errorshape_cmds, eval_cmds, rank_cmds, rollout_cmds, store_cmds
+from wmbench.cli import (
+    errorshape_cmds,
+    eval_cmds,
+    rank_cmds,
+    rollout_cmds,
+    store_cmds,
+    study_cmds,
+    train_cmds,
+)
 from wmbench.cli.common import GLOBAL
 
 app = typer.Typer(
@@ -29,8 +37,10 @@ def _global(
 eval_cmds.register(app)
 rollout_cmds.register(app)
 store_cmds.register(app)
+train_cmds.register(app)
 errorshape_cmds.register(app)
 rank_cmds.register(app)
+study_cmds.register(app)
 
 
 def main() -> None:

@@ -1,0 +1,47 @@
+"""The whole study chain (make/paper.mk) on a miniature study: every table and figure
+is produced, and a second run is all cache hits."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+WM = Path(sys.executable).parent / "wmbench"
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
+def test_mini_study_end_to_end(tmp_path):
+    env = {**os.environ, "WMBENCH_STORE": str(tmp_path / "store"),
+           "WMBENCH_MODELS": str(ROOT / "tests/data/tiny_models.toml")}
+    out = tmp_path / "report"
+    cmd = ["make", "--no-print-directory", "-j2", "-f", "make/paper.mk", f"WM={WM}",
+           "STUDY=tests/data/mini_study.toml", f"OUT={out}", "paper"]
+    first = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+
+    md, html = (out / "index.md").read_text(), (out / "index.html").read_text()
+    for title in ("Nominal performance", "Offline selection criteria",
+                  "Condition-level ranking statistics", "Paired bootstrap",
+                  "Combined sensing degradation", "Measurement-update interval",
+                  "Horizon x update-interval grid", "Four offline protocols",
+                  "Sensitivity to the training seed", "Matched-data controls",
+                  "SSM ablations", "Equal position RMSE"):
+        assert f"## {title}" in md and title in html, title
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert figs == sorted(f"{n}.png" for n in (
+        "sweeps", "lb_sweep", "proxy_scatter", "growth", "ksweep", "grid", "modes", "seeds",
+        "matched", "errorshape", "example"))
+    assert all((out / "figures" / f).stat().st_size > 5000 for f in figs)
+    assert html.count("data:image/png;base64,") == len(figs)  # self-contained
+    assert "supported" in md and "Command: `wmbench" in md
+
+    store = tmp_path / "store"
+    before = {p: p.stat().st_mtime_ns for p in store.rglob("*.parquet")}
+    second = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stderr[-3000:]
+    after = {p: p.stat().st_mtime_ns for p in store.rglob("*.parquet")}
+    assert after == before, "the second run rewrote or added artifacts"

@@ -1,0 +1,1 @@
+"""Tables, figures and the Markdown/HTML report of a study (matplotlib, no pyplot state)."""

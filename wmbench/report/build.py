@@ -1,0 +1,528 @@
+"""Build every table, figure and claim check of the study from its artifacts."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wmbench.report import figures as F
+from wmbench.report import paper_numbers as P
+from wmbench.report.data import StudyData
+
+
+@dataclass
+class Table:
+    id: str
+    title: str
+    columns: list[str]
+    rows: list[list[str]]
+    command: str
+    note: str = ""
+    keys: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Fig:
+    id: str
+    title: str
+    figure: object  # matplotlib Figure
+    caption: str
+    command: str
+    keys: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Claim:
+    text: str
+    supported: bool | None
+    evidence: str
+
+
+@dataclass
+class Report:
+    tables: list[Table] = field(default_factory=list)
+    figures: list[Fig] = field(default_factory=list)
+    claims: list[Claim] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def f3(v, d: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{d}f}" if isinstance(v, float) else str(v)
+
+
+def mci(r: dict | None, d: int = 3) -> str:
+    if r is None or r.get("mean") is None:
+        return "-"
+    ci = r.get("ci95")
+    return f"{r['mean']:.{d}f} ± {ci:.{d}f}" if ci is not None else f"{r['mean']:.{d}f}"
+
+
+def _cells(rows: list[dict]) -> dict:
+    return {(r["observer"], r["condition"], r["metric"]): r for r in rows}
+
+
+def _sweep_axes(data: StudyData) -> dict[str, list[tuple[str, float]]]:
+    axes: dict[str, list[tuple[str, float]]] = {}
+    for c in data.conds(data.study.c_sweep):
+        axis, _, value = c.name.partition("=")
+        axes.setdefault(axis, []).append((c.name, float(value)))
+    return axes
+
+
+def build(data: StudyData) -> Report:
+    rep = Report()
+    steps: list[Callable[[StudyData, Report], None]] = [
+        _nominal, _selection, _per_condition_stats, _compound, _ksweep, _grid, _modes,
+        _seed_sensitivity, _matched, _ablations, _error_shapes, _example, _claims]
+    for step in steps:
+        step(data, rep)
+    return rep
+
+
+# ------------------------------------------------------------------------------ tables
+def _nominal(d: StudyData, rep: Report) -> None:
+    st, n = d.study, d.seeds
+    obs = [s.name for s in d.specs(st.obs_primary)]
+    cl = _cells(d.summary("closedloop", st.obs_primary, "nominal", "nominal"))
+    rp = _cells(d.summary("replay", st.obs_primary, "nominal", "nominal"))
+    rows = []
+    for o in obs:
+        p = P.NOMINAL.get(o, (None, None, None))
+        rows.append([o, mci(rp.get((o, "nominal", "pos_rmse_m"))), f3(p[0]),
+                     mci(cl.get((o, "nominal", "ct_rmse_m"))), f3(p[1]),
+                     mci(cl.get((o, "nominal", "diverged_frac"))), f3(p[2])])
+    rep.tables.append(Table(
+        "nominal", "Nominal performance", ["observer", "replay pos RMSE (m)", "paper",
+                                           "cross-track RMSE (m)", "paper", "divergence fraction",
+                                           "paper"], rows,
+        f"wmbench replay|closedloop -o {st.obs_primary} -c nominal --seeds {n}",
+        f"mean ± 95% half-width over {n} seeds", d.used["nominal"]))
+    # four degradation sweeps
+    all_obs = [s.name for s in d.specs(f"{st.obs_primary},{st.obs_lb}")]
+    sw = d.summary("closedloop", f"{st.obs_primary},{st.obs_lb}", st.c_sweep, "sweeps")
+    ct = [r for r in sw if r["metric"] == "ct_rmse_m"]
+    rep.figures.append(Fig(
+        "sweeps", "Closed-loop cross-track RMSE across the four degradation sweeps",
+        F.sweeps(ct, obs, _sweep_axes(d), "cross-track RMSE (m)"),
+        f"Primary observers; bands: 95% half-width over {n} seeds.",
+        f"wmbench closedloop -o {st.obs_primary} -c {st.c_sweep} --seeds {n}",
+        d.used["sweeps"]))
+    lb_obs = [o for pair in st.lb_pairs for o in pair]
+    outage = [{"observer": r["observer"], "x": float(r["condition"].split("=")[1]),
+               "mean": r["mean"], "ci95": r["ci95"]} for r in ct
+              if r["condition"].startswith("dropout_len=") and r["observer"] in lb_obs]
+    rep.figures.append(Fig(
+        "lb_sweep", "Standard vs long-blackout training across the outage sweep",
+        F.lines_by_x(outage, [o for o in lb_obs if o in all_obs], "outage length (steps)",
+                     "cross-track RMSE (m)", "long-blackout training (dashed) vs standard"),
+        f"Dashed: +lb (long-blackout-300). Bands: 95% half-width over {n} seeds.",
+        f"wmbench closedloop -o {st.obs_primary},{st.obs_lb} -c outage --seeds {n}",
+        d.used["sweeps"]))
+
+
+def _rank_rows(run, names: list[str], labels: list[str] | None = None,
+               paper: dict | None = None, with_ci: bool = False) -> list[list[str]]:
+    rows = []
+    by = {r["metric"]: r for r in run.result.summary.to_pylist()}
+    for i, m in enumerate(names):
+        r = by[m]
+        p = (paper or {}).get(m if paper is not P.MODES else i, (None,) * 4)
+
+        def ci(col, dd=3, r=r):
+            v = f3(r[col], dd) if not isinstance(r[col], int) else str(r[col])
+            lo, hi = r.get(f"{col}_lo"), r.get(f"{col}_hi")
+            if with_ci and lo is not None:
+                v += f" [{f3(lo, dd)}, {f3(hi, dd)}]" if dd else f" [{lo:g}, {hi:g}]"
+            return v
+
+        rows.append([(labels or names)[i], ci("rho"), f3(p[0]),
+                     f"{ci('top1_failures', 0)}/{r['n_conditions']}",
+                     "-" if p[1] is None else f"{p[1]}/24", ci("regret_mean", 4), f3(p[2], 4),
+                     ci("regret_max", 4), f3(p[3], 4)])
+    return rows
+
+
+RANK_COLS = ["offline score", "Spearman rho", "paper", "top-1 failures", "paper",
+             "mean regret (m)", "paper", "max regret (m)", "paper"]
+
+
+def _selection(d: StudyData, rep: Report) -> None:
+    st, n = d.study, d.seeds
+    cmp = st.rank_compare[0] if st.rank_compare else (None, None)
+    run = d.rank(st.rank_selection, "selection", compare=cmp[1],
+                 seed_bootstrap=st.seed_bootstrap)
+    d.selection_run = run
+    rep.tables.append(Table(
+        "selection", "Offline selection criteria", RANK_COLS,
+        _rank_rows(run, st.rank_selection, paper=P.SELECTION, with_ci=True),
+        f"wmbench rank -o {st.obs_primary} -c {st.c_sweep} --seeds {n} "
+        + " ".join(f"-m {m}" for m in st.rank_selection)
+        + f" --seed-bootstrap {st.seed_bootstrap}",
+        f"[brackets]: 2.5-97.5% over {st.seed_bootstrap} resamples of the evaluation seeds "
+        "(per condition, with replacement; a stability range, not a CI centred on the estimate)",
+        d.used["selection"]))
+    # proxy scatter: replay vs measurement-free, closed loop on y
+    per = run.result.per_condition.to_pylist()  # noqa: F841 (kept for future detail)
+    cl = [r for r in d.summary("closedloop", st.obs_primary, st.c_sweep, "scatter")
+          if r["metric"] == "ct_rmse_m"]
+    ctv = {(r["observer"], r["condition"]): r["mean"] for r in cl}
+    rp = [r for r in d.summary("replay", st.obs_primary, st.c_sweep, "scatter")
+          if r["metric"] == "pos_rmse_m"]
+    ro = d.rollout_scores(st.obs_primary, st.c_sweep, 20, None, "scatter")
+    by = {r["metric"]: r for r in run.result.summary.to_pylist()}
+    panels = [
+        {"title": "replay position RMSE", "xlabel": "replay position RMSE (m)",
+         "rho": by["replay_pos"]["rho"],
+         "points": [(r["observer"], r["mean"], ctv[(r["observer"], r["condition"])])
+                    for r in rp]},
+        {"title": "measurement-free H=20", "xlabel": "rollout position RMSE at H=20 (m)",
+         "rho": by["rollout_pos_H20_kinf"]["rho"],
+         "points": [(r["observer"], r["pos_m"], ctv[(r["observer"], r["condition"])])
+                    for r in ro]},
+    ]
+    rep.figures.append(Fig("proxy_scatter", "Closed loop vs two offline scores",
+                           F.proxy_scatter(panels), "One point per observer-condition pair.",
+                           "wmbench rank ... -m replay_pos -m rollout_pos_H20_kinf",
+                           d.used["scatter"]))
+    curves = d.growth(st.obs_primary, "nominal", st.growth_H, None, "growth")
+    lb = d.growth(st.growth_observers().split(",", 1)[1], "nominal", st.growth_H, None,
+                  "growth")
+    ekf_family = {o: c for o, c in curves.items() if "ekf" in o}
+    rep.figures.append(Fig(
+        "growth", "Position error growth with horizon (nominal, no measurements)",
+        F.growth([{"title": "six primary observers", "curves": curves},
+                  {"title": "standard vs long-blackout (EKF-anchored)",
+                   "curves": {**ekf_family, **lb}}]),
+        f"RMSE over all forks of {n} seeds at each rollout step, k = inf.",
+        f"wmbench rollout -o {st.growth_observers()} -c nominal --H {st.growth_H} --k inf",
+        d.used["growth"]))
+
+
+def _per_condition_stats(d: StudyData, rep: Report) -> None:
+    st = d.study
+    run = d.selection_run
+    by = {r["metric"]: r for r in run.result.summary.to_pylist()}
+    rows = []
+    for m in st.rank_selection:
+        r, p = by[m], P.PER_CONDITION.get(m, (None,) * 5)
+        rows.append([m, f3(r["rho_cond_median"]), f3(p[0]), f3(r["rho_cond_min"]), f3(p[1]),
+                     f3(r["pairwise_acc"]), f3(p[2]), f3(r["top1_acc"]), f3(p[3]),
+                     f3(r["regret_cvar"], 4), f3(p[4], 4)])
+    rep.tables.append(Table(
+        "per_condition", "Condition-level ranking statistics",
+        ["offline score", "median rho", "paper", "min rho", "paper", "pairwise acc", "paper",
+         "top-1 acc", "paper", "CVaR-20 regret (m)", "paper"], rows,
+        "wmbench rank ... (same run as the selection table)", "", [run.key]))
+    if st.rank_compare:
+        a, b = st.rank_compare[0]
+        r = by[a]
+        rows = [[f"{a} - {b}", f3(r.get("diff_regret_mean"), 4),
+                 f"[{f3(r.get('diff_lo'), 4)}, {f3(r.get('diff_hi'), 4)}]",
+                 f3(r.get("p_signflip"), 4), f"{P.COMPARE['delta']:.4f}",
+                 f"[{P.COMPARE['ci'][0]}, {P.COMPARE['ci'][1]}]", f"{P.COMPARE['p']}"]]
+        for a2, b2 in st.rank_compare[1:]:
+            run2 = d.rank([a2], "compare", compare=b2)
+            r2 = run2.result.summary.to_pylist()[0]
+            rows.append([f"{a2} - {b2}", f3(r2.get("diff_regret_mean"), 4),
+                         f"[{f3(r2.get('diff_lo'), 4)}, {f3(r2.get('diff_hi'), 4)}]",
+                         f3(r2.get("p_signflip"), 4), f"{P.COMPARE['delta']:.4f}",
+                         f"[{P.COMPARE['ci'][0]}, {P.COMPARE['ci'][1]}]", f"{P.COMPARE['p']}"])
+        d.compare_rows = rows
+        rep.tables.append(Table(
+            "significance", "Paired bootstrap and sign-flip test of the mean-regret difference",
+            ["difference", "mean regret diff (m)", "95% bootstrap CI", "sign-flip p",
+             "paper diff", "paper CI", "paper p"], rows,
+            f"wmbench rank ... -m {a} --compare {b} --boot {st.boot} --perm {st.perm}",
+            "bootstrap over conditions (paired), sign-flip p +1 corrected, two-sided",
+            [run.key, *d.used.get("compare", [])]))
+
+
+def _compound(d: StudyData, rep: Report) -> None:
+    st, n = d.study, d.seeds
+    cl = _cells(d.summary("closedloop", st.obs_compound, "compound", "compound"))
+    base = {b: a for a, b in st.lb_pairs}
+    rows = []
+    for s in d.specs(st.obs_compound):
+        o = s.name
+        r = cl.get((o, "compound", "ct_rmse_m"))
+        rel = "-"
+        if o in base and (base[o], "compound", "ct_rmse_m") in cl and r:
+            b = cl[(base[o], "compound", "ct_rmse_m")]["mean"]
+            rel = f"{100 * (r['mean'] - b) / b:+.0f}%"
+        rows.append([o, mci(r), rel, f3(P.COMPOUND.get(o))])
+    rep.tables.append(Table(
+        "compound", "Combined sensing degradation (compound)",
+        ["observer", "cross-track RMSE (m)", "change vs standard", "paper"], rows,
+        f"wmbench closedloop -o {st.obs_compound} -c compound --seeds {n}",
+        f"mean ± 95% half-width over {n} seeds; +lb = long-blackout-300 training",
+        d.used["compound"]))
+    d.compound_cells = cl
+
+
+def _ksweep(d: StudyData, rep: Report) -> None:
+    st = d.study
+    names = [f"rollout_pos_H{st.ksweep_H}_k{k}" for k in st.ksweep_k]
+    run = d.rank(names, "ksweep")
+    by = {r["metric"]: r for r in run.result.summary.to_pylist()}
+    rows, fig_rows = [], []
+    for k, m in zip(st.ksweep_k, names, strict=True):
+        r = by[m]
+        p = P.KSWEEP.get(k, (None, None))
+        rows.append([k, f3(r["rho"]), f3(p[0]), f"{r['top1_failures']}/{r['n_conditions']}",
+                     "-" if p[1] is None else f"{p[1]}/24", f3(r["regret_mean"], 4)])
+        fig_rows.append({"k_label": k, "rho": r["rho"], "top1_failures": r["top1_failures"],
+                         "n_conditions": r["n_conditions"]})
+    d.ksweep = fig_rows
+    rep.tables.append(Table(
+        "ksweep", f"Measurement-update interval k at H = {st.ksweep_H}",
+        ["k", "Spearman rho", "paper", "top-1 failures", "paper", "mean regret (m)"], rows,
+        f"wmbench rank -o {st.obs_primary} -c {st.c_sweep} " + " ".join(f"-m {m}" for m in names),
+        "", [run.key]))
+    rep.figures.append(Fig("ksweep", f"Agreement with closed loop vs k (H = {st.ksweep_H})",
+                           F.agreement_vs_k(fig_rows, f"H = {st.ksweep_H}"),
+                           "Pooled Spearman rho (line) and top-1 failures (bars).",
+                           rows and "wmbench rank ... (k sweep)", [run.key]))
+
+
+def _grid(d: StudyData, rep: Report) -> None:
+    st = d.study
+    names = [f"rollout_pos_H{h}_k{k}" for h in st.grid_H for k in st.grid_k]
+    run = d.rank(names, "grid")
+    by = {r["metric"]: r for r in run.result.summary.to_pylist()}
+    rho = np.array([[by[f"rollout_pos_H{h}_k{k}"]["rho"] for k in st.grid_k]
+                    for h in st.grid_H])
+    d.grid = {(h, k): by[f"rollout_pos_H{h}_k{k}"] for h in st.grid_H for k in st.grid_k}
+    rows = []
+    for h in st.grid_H:
+        for k in st.grid_k:
+            r = by[f"rollout_pos_H{h}_k{k}"]
+            rows.append([str(h), k, f3(r["rho"]), f3(P.GRID_RHO.get((h, k))),
+                         f"{r['top1_failures']}/{r['n_conditions']}", f3(r["regret_mean"], 4)])
+    rep.tables.append(Table(
+        "grid", "Horizon x update-interval grid", ["H", "k", "Spearman rho", "paper",
+                                                   "top-1 failures", "mean regret (m)"], rows,
+        f"wmbench rank -o {st.obs_primary} -c {st.c_sweep} " + " ".join(f"-m {m}" for m in names),
+        "paper at H=80, k=inf: 24/24 top-1 failures, mean regret 0.76 m", [run.key]))
+    rep.figures.append(Fig("grid", "Spearman rho over the H x k grid",
+                           F.heatmap(rho, [str(h) for h in st.grid_H], st.grid_k,
+                                     "rank agreement with closed loop", cbar="Spearman rho"),
+                           "", "wmbench rank ... (grid)", [run.key]))
+
+
+def _modes(d: StudyData, rep: Report) -> None:
+    st = d.study
+    run = d.rank(st.modes_metrics, "modes", controller=st.modes_controller)
+    d.modes = {r["metric"]: r for r in run.result.summary.to_pylist()}
+    rows = _rank_rows(run, st.modes_metrics, st.modes_labels, P.MODES)
+    rep.tables.append(Table(
+        "modes", "Four offline protocols (time-indexed controller throughout)", RANK_COLS, rows,
+        f"wmbench rank -o {st.obs_primary} -c {st.c_sweep} --controller {st.modes_controller} "
+        + " ".join(f"-m {m}" for m in st.modes_metrics), "", [run.key]))
+    by = d.modes
+    rep.figures.append(Fig(
+        "modes", "Rollout modes", F.bars(
+            st.modes_labels, {"Spearman rho": [by[m]["rho"] for m in st.modes_metrics],
+                              "mean regret x10 (m)": [10 * by[m]["regret_mean"]
+                                                      for m in st.modes_metrics]},
+            "value", "agreement with closed loop, time-indexed controller"),
+        "Mean regret is scaled by 10 to share the axis.", "wmbench rank ... --controller "
+        f"{st.modes_controller}", [run.key]))
+
+
+def _seed_sensitivity(d: StudyData, rep: Report) -> None:
+    st, n = d.study, d.seeds
+    obs = st.seed_observers()
+    cl = _cells(d.summary("closedloop", obs, st.c_seedcheck, "seeds"))
+    conds = [c.name for c in d.conds(st.c_seedcheck)]
+    rows, series, lo, hi = [], {}, {}, {}
+    for m in st.seed_models:
+        names = [m if s == 0 else f"{m}@{s}" for s in st.training_seeds]
+        vals = []
+        for c in conds:
+            v = [cl[(o, c, "ct_rmse_m")]["mean"] for o in names]
+            vals.append(v)
+            paper = P.SEEDS_SSM_EKF_LB.get(c) if m == "ssm_ekf+lb" else None
+            rows.append([m, c, *[f3(x) for x in v], f3(float(np.std(v))),
+                         "-" if paper is None else " / ".join(f3(x) for x in paper)])
+        series[m] = [float(np.mean(v)) for v in vals]
+        lo[m] = [min(v) for v in vals]
+        hi[m] = [max(v) for v in vals]
+    rep.tables.append(Table(
+        "seeds", "Sensitivity to the training seed",
+        ["model", "condition", *[f"seed {s}" for s in st.training_seeds], "sd over seeds",
+         "paper (SSM-EKF+lb seeds 0/1/2)"], rows,
+        f"wmbench closedloop -o {','.join(obs)} -c {st.c_seedcheck} --seeds {n}",
+        f"cross-track RMSE (m), each a mean over {n} evaluation seeds", d.used["seeds"]))
+    rep.figures.append(Fig(
+        "seeds", "Closed-loop cross-track RMSE across training seeds",
+        F.bars(conds, series, "cross-track RMSE (m)", "mean over training seeds, whiskers min-max",
+               errors={m: (lo[m], hi[m]) for m in series},
+               colors={m: F.color(m) for m in series}),
+        "Bars: mean over the training seeds; whiskers: min and max.", "", d.used["seeds"]))
+
+
+def _matched(d: StudyData, rep: Report) -> None:
+    st, n = d.study, d.seeds
+    obs = st.matched_observers()
+    cl = _cells(d.summary("closedloop", obs, st.c_matched, "matched"))
+    conds = [c.name for c in d.conds(st.c_matched)]
+    rows = []
+    for o in obs:
+        rows.append([o, *[f"{mci(cl.get((o, c, 'ct_rmse_m')))} (paper "
+                          f"{f3(P.MATCHED.get((o, c)), 2)})" for c in conds]])
+    d.matched_cells = cl
+    rep.tables.append(Table(
+        "matched", "Matched-data controls (300 trajectories each)", ["model", *conds], rows,
+        f"wmbench closedloop -o {','.join(obs)} -c {st.c_matched} --seeds {n}",
+        f"cross-track RMSE (m), mean ± 95% half-width over {n} seeds", d.used["matched"]))
+    series = {o: [cl[(o, c, "ct_rmse_m")]["mean"] for c in conds] for o in obs}
+    rep.figures.append(Fig("matched", "Matched-data controls",
+                           F.bars(conds, series, "cross-track RMSE (m)",
+                                  "300-trajectory curricula", log=True),
+                           "std300: standard; dm300: deployment-matched; lb: long-blackout.",
+                           "", d.used["matched"]))
+
+
+def _ablations(d: StudyData, rep: Report) -> None:
+    st, n = d.study, d.seeds
+    cl = _cells(d.summary("closedloop", st.obs_ablations, st.c_ablations, "ablations"))
+    conds = [c.name for c in d.conds(st.c_ablations)]
+    rows = [[s.name, *[mci(cl.get((s.name, c, "ct_rmse_m"))) for c in conds]]
+            for s in d.specs(st.obs_ablations)]
+    rep.tables.append(Table(
+        "ablations", "SSM ablations (selectivity, mask features)", ["model", *conds], rows,
+        f"wmbench closedloop -o {st.obs_ablations} -c {st.c_ablations} --seeds {n}",
+        "cross-track RMSE (m); the paper names these ablations but reports no numbers",
+        d.used["ablations"]))
+
+
+def _error_shapes(d: StudyData, rep: Report) -> None:
+    rows = d.errorshape("errorshape")
+    d.shapes = {r["shape"]: r for r in rows}
+    rep.tables.append(Table(
+        "errorshape", "Equal position RMSE, unequal tracking (shadow plant)",
+        ["error shape", "injected pos RMSE (m)", "injected heading RMSE (rad)",
+         "cross-track RMSE (m)", "paper"],
+        [[r["shape"], f3(r["pos_rmse_m"]), f3(r["head_rmse_rad"]), f3(r["ct_rmse_m"]),
+          f3(P.ERROR_SHAPES.get(r["shape"]), 2)] for r in rows],
+        "wmbench errorshape", "lateral (body-frame) position errors; see docs/protocols.md",
+        d.used["errorshape"]))
+    rep.figures.append(Fig("errorshape", "Tracking error of synthetic error sequences",
+                           F.bars([r["shape"] for r in rows],
+                                  {"cross-track RMSE (m)": [r["ct_rmse_m"] for r in rows]},
+                                  "cross-track RMSE (m)", "shadow-plant pure pursuit"),
+                           "Five shapes share 0.30 m position RMSE; heading_bias has none.",
+                           "wmbench errorshape", d.used["errorshape"]))
+
+
+def _example(d: StudyData, rep: Report) -> None:
+    from wmbench.sim.noise import EVAL_AMPLITUDE
+    from wmbench.sim.reference import lemniscate
+
+    st = d.study
+    t = d.traces(st.obs_example, st.c_example, "example").to_pylist()
+    runs = {}
+    for o in st.obs_example.split(","):
+        rr = [r for r in t if r["observer"] == o]
+        runs[o] = (np.array([(r["x_true_m"], r["y_true_m"]) for r in rr]),
+                   np.array([(r["x_est_m"], r["y_est_m"]) for r in rr]))
+    path = lemniscate(np.array([EVAL_AMPLITUDE]), st.steps).xy[0]
+    rep.figures.append(Fig("example", f"Example closed-loop run ({st.c_example}, seed 0)",
+                           F.trajectory(path, runs, "robot (solid) and estimate (dotted)"),
+                           "", f"wmbench closedloop -o {st.obs_example} -c {st.c_example} "
+                           "--seeds 1 --traces", d.used["example"]))
+
+
+# ------------------------------------------------------------------------------ claims
+def _claims(d: StudyData, rep: Report) -> None:
+    st = d.study
+    sel = {r["metric"]: r for r in d.selection_run.result.summary.to_pylist()}
+    rp, ro = sel.get("replay_pos"), sel.get("rollout_pos_H20_kinf")
+    add = rep.claims.append
+    if rp and ro:
+        add(Claim("Replay position RMSE agrees with closed loop better than the 20-step "
+                  "measurement-free rollout (rho, top-1 failures).",
+                  rp["rho"] > ro["rho"] and rp["top1_failures"] <= ro["top1_failures"],
+                  f"rho {rp['rho']:.3f} vs {ro['rho']:.3f}; top-1 failures "
+                  f"{rp['top1_failures']} vs {ro['top1_failures']} of {rp['n_conditions']} "
+                  "(paper: 0.923 vs 0.774; 5 vs 18)"))
+        if getattr(d, "compare_rows", None):
+            r = d.compare_rows[0]
+            lo, hi = float(r[2].strip("[]").split(",")[0]), float(r[2].strip("[]").split(",")[1])
+            add(Claim("The replay-vs-rollout difference in mean regret is significant "
+                      "(paired bootstrap CI below zero).", hi < 0,
+                      f"difference {r[1]} m, 95% CI [{lo:.4f}, {hi:.4f}], sign-flip p {r[3]} "
+                      "(paper: -0.0214 m, [-0.033, -0.011], p = 0.0001)"))
+    ks = d.ksweep
+    if ks:
+        rhos = [r["rho"] for r in ks]
+        mono = float(np.corrcoef(np.arange(len(rhos)), rhos)[0, 1])
+        add(Claim(f"At H = {st.ksweep_H} agreement falls as measurement updates get rarer "
+                  "(k = 1 -> inf).", rhos[0] > rhos[-1] and mono < 0,
+                  "rho by k: " + ", ".join(f"{r['k_label']}: {r['rho']:.3f}" for r in ks)
+                  + f" (trend corr {mono:+.2f}; paper: 0.916 -> 0.774)"))
+    g = d.grid
+    if g:
+        Hmax, cells = max(st.grid_H), {kk: v["rho"] for kk, v in g.items()}
+        worst = min(cells, key=cells.get)
+        add(Claim("Long horizons stay informative with regular corrections; the long "
+                  f"uncorrected rollout (H = {Hmax}, k = inf) disagrees most.",
+                  worst == (Hmax, "inf") and g[(Hmax, "1")]["rho"] > g[(Hmax, "inf")]["rho"],
+                  f"H={Hmax}: rho k=1 {g[(Hmax, '1')]['rho']:.3f}, k=inf "
+                  f"{g[(Hmax, 'inf')]['rho']:.3f}; lowest cell H={worst[0]}, k={worst[1]} "
+                  "(paper: 0.90 vs 0.32)"))
+    m = d.modes
+    if m:
+        pol = st.modes_metrics[-1]
+        lowest = min(m, key=lambda k: m[k]["rho"])
+        add(Claim("The policy-coupled rollout agrees least with closed loop of the four "
+                  "protocols.", lowest == pol,
+                  ", ".join(f"{lab}: {m[k]['rho']:.3f}" for lab, k in
+                            zip(st.modes_labels, st.modes_metrics, strict=True))
+                  + " (paper: 0.853, 0.799, 0.796, 0.743)"))
+    cl = d.compound_cells
+    for a, b in st.lb_pairs:
+        ka, kb = (a, "compound", "ct_rmse_m"), (b, "compound", "ct_rmse_m")
+        if ka in cl and kb in cl:
+            va, vb = cl[ka]["mean"], cl[kb]["mean"]
+            expect_better = "ekf" in a
+            verb = "improves" if expect_better else "does not improve"
+            ok = (vb < va) if expect_better else (vb >= va * 0.98)
+            add(Claim(f"Long-blackout training {verb} {a} under compound degradation.", ok,
+                      f"{a} {va:.3f} m -> {b} {vb:.3f} m (paper: {f3(P.COMPOUND.get(a))} -> "
+                      f"{f3(P.COMPOUND.get(b))})"))
+    nom = _cells(d.summary("closedloop", st.obs_primary, "nominal", "nominal"))
+    ct = {o: r["mean"] for (o, c, mm), r in nom.items() if mm == "ct_rmse_m"}
+    if {"dr", "ekf", "gru_ekf", "ssm_ekf", "gru_dr", "ssm_dr"} <= set(ct):
+        ok = (max(ct["gru_ekf"], ct["ssm_ekf"]) <= ct["ekf"] * 1.05
+              and min(ct["gru_dr"], ct["ssm_dr"]) > 2 * ct["ekf"]
+              and ct["dr"] == max(ct.values()))
+        add(Claim("At nominal the EKF-anchored residual models are at or below the EKF, the "
+                  "DR-anchored ones far worse, DR worst.", ok,
+                  ", ".join(f"{o} {v:.3f}" for o, v in ct.items())
+                  + " (paper: GRU-EKF 0.163, SSM-EKF 0.199, EKF 0.212, GRU-DR 0.694, "
+                  "SSM-DR 0.909, DR 1.045)"))
+    sh = d.shapes
+    same = [sh[s]["ct_rmse_m"] for s in sh if s not in ("none", "heading_bias")]
+    add(Claim("Equal position RMSE does not mean equal tracking error.",
+              max(same) - min(same) > 0.05,
+              f"cross-track of the five 0.30 m shapes spans {min(same):.3f}-{max(same):.3f} m; "
+              f"heading bias alone {sh['heading_bias']['ct_rmse_m']:.3f} m (paper: 0.25-0.64 m, "
+              "0.29 m)"))
+    mc = d.matched_cells
+    dm_best = []
+    for a in st.matched_arch:
+        for c in [c.name for c in d.conds(st.c_matched)]:
+            vals = {cur: mc[(f"{a}+{cur}", c, "ct_rmse_m")]["mean"]
+                    for cur in st.matched_curricula}
+            dm_best.append(min(vals, key=vals.get) == "dm300")
+    add(Claim("Matching the training outage distribution to the evaluation sweep "
+              "(deployment-matched-300) does not give a consistent advantage.",
+              not all(dm_best),
+              f"dm300 is the best 300-trajectory curriculum in {sum(dm_best)} of "
+              f"{len(dm_best)} (architecture, condition) cells"))
