@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 
 PALETTE = {
     "dr": "#7f7f7f", "ekf": "#000000", "gru_dr": "#ff7f0e", "ssm_dr": "#d62728",
@@ -78,6 +79,9 @@ def proxy_scatter(panels: Sequence[dict]) -> Figure:
             ax.scatter(xy[:, 0], xy[:, 1], s=14, color=color(o), label=o, alpha=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        # minor-tick labels of a log axis overlap when it spans about one decade
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(p["xlabel"])
         ax.set_ylabel("closed-loop cross-track RMSE (m)")
         ax.set_title(f"{p['title']}  (Spearman rho = {p['rho']:.3f})")
