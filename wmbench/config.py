@@ -172,18 +172,23 @@ def _canonical_sweep_name(item: str) -> str | None:
         return None
 
 
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """Parse a TOML file; a missing, unreadable or malformed file is one WmbenchError."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise WmbenchError(f"{what} file not found: {path}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise WmbenchError(f"malformed TOML in {path}: {e}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise WmbenchError(f"cannot read {path}: {e}") from None
+
+
 def load_conditions(path: str | Path | None = None) -> ConditionTable:
     """Parse and validate a conditions TOML file (default: configs/conditions.toml)."""
     path = Path(path) if path is not None else CONFIG_DIR / "conditions.toml"
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise WmbenchError(f"conditions file not found: {path}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise WmbenchError(f"malformed TOML in {path}: {e}") from None
-    except OSError as e:
-        raise WmbenchError(f"cannot read {path}: {e}") from None
-    return parse_conditions(raw, source=str(path))
+    return parse_conditions(read_toml(path, "conditions"), source=str(path))
 
 
 def parse_conditions(raw: dict[str, Any], source: str = "<conditions>") -> ConditionTable:

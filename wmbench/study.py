@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wmbench.config import CONFIG_DIR
+from wmbench.config import CONFIG_DIR, read_toml
 from wmbench.errors import WmbenchError
 
 
@@ -103,12 +102,7 @@ class Study:
 def load_study(path: str | Path | None = None) -> Study:
     """Parse and validate a study TOML (default configs/paper.toml)."""
     path = Path(path) if path is not None else CONFIG_DIR / "paper.toml"
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise WmbenchError(f"study file not found: {path}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise WmbenchError(f"malformed TOML in {path}: {e}") from None
+    raw = read_toml(path, "study")
     try:
         st, ob, co = raw["study"], raw["observers"], raw["conditions"]
         ro, rk, mo = raw["rollout"], raw["rank"], raw["modes"]

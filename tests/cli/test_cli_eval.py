@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from cliutil import artifacts, one_error_line, wm
 from typer.testing import CliRunner
 
 from wmbench.cli import app
@@ -10,20 +11,7 @@ from wmbench.cli import app
 runner = CliRunner()
 
 
-def wm(store, *args):
-    return runner.invoke(app, ["--store", str(store), *args])
 
-
-def artifacts(store):
-    return sorted(p.relative_to(store).as_posix() for p in store.rglob("*") if p.is_file())
-
-
-def one_error_line(res):
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.exit_code == 2, res.output
-    assert len(lines) == 1 and lines[0].startswith("error:"), res.stderr
-    assert "Traceback" not in res.output
-    return lines[0]
 
 
 def test_closedloop_cache_hit_force_and_determinism(tmp_path):

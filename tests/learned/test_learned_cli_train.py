@@ -5,23 +5,12 @@ import json
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from cliutil import one_error_line, wm
 from typer.testing import CliRunner
-
-from wmbench.cli import app
 
 runner = CliRunner()
 
 
-def wm(store, *args):
-    return runner.invoke(app, ["--store", str(store), *args])
-
-
-def one_error_line(res):
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.exit_code == 2, res.output
-    assert len(lines) == 1 and lines[0].startswith("error:"), res.stderr
-    assert "Traceback" not in res.output
-    return lines[0]
 
 
 def test_train_then_cache_hit_then_use(tiny, tmp_path):

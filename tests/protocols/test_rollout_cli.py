@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from cliutil import one_error_line, wm
 from typer.testing import CliRunner
 
-from wmbench.cli import app
 from wmbench.config import load_conditions
 from wmbench.errors import WmbenchError
 from wmbench.observers import registry
@@ -29,16 +29,6 @@ COLUMNS = ["observer", "condition", "seed", "mode", "horizon", "k", "k_label", "
            "pos_rmse_m", "pos_mse_m2", "head_rmse_rad", "head_mse_rad2", "artifact"]
 
 
-def wm(store, *args):
-    return runner.invoke(app, ["--store", str(store), *args])
-
-
-def one_error_line(res):
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.exit_code == 2, res.output
-    assert len(lines) == 1 and lines[0].startswith("error:"), res.stderr
-    assert "Traceback" not in res.output
-    return lines[0]
 
 
 def test_rollout_cli_artifacts_cache_and_summary(tmp_path):

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from cliutil import one_error_line, wm
 from scipy.stats import spearmanr
 from typer.testing import CliRunner
 
@@ -16,15 +17,6 @@ runner = CliRunner()
 SCOPE = ["--observers", "dr,ekf", "--conditions", "dropout_len=34,sig_r=0.5", "--seeds", "3"]
 
 
-def wm(store, *args):
-    return runner.invoke(app, ["--store", str(store), *args])
-
-
-def one_error_line(res):
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert res.exit_code == 2, res.output
-    assert len(lines) == 1 and lines[0].startswith("error:"), res.stderr
-    return lines[0]
 
 
 @pytest.fixture(scope="module")

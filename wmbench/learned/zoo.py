@@ -11,12 +11,11 @@ import dataclasses
 import functools
 import os
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wmbench.config import CONFIG_DIR
+from wmbench.config import CONFIG_DIR, read_toml
 from wmbench.errors import WmbenchError
 
 LEARNED_SCHEMA = 1  # bump when features, cells or the training loop change meaning
@@ -307,13 +306,7 @@ def parse_zoo(raw: dict[str, Any], source: str = "<models>") -> Zoo:
 
 @functools.lru_cache(maxsize=8)
 def _load_cached(path: str, mtime_ns: int) -> Zoo:
-    try:
-        raw = tomllib.loads(Path(path).read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise WmbenchError(f"malformed TOML in {path}: {e}") from None
-    except OSError as e:
-        raise WmbenchError(f"cannot read {path}: {e}") from None
-    return parse_zoo(raw, source=path)
+    return parse_zoo(read_toml(path, "models"), source=path)
 
 
 def load_zoo(path: str | Path | None = None) -> Zoo:
