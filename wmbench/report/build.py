@@ -167,7 +167,6 @@ def _selection(d: StudyData, rep: Report) -> None:
         "(per condition, with replacement; a stability range, not a CI centred on the estimate)",
         d.used["selection"]))
     # proxy scatter: replay vs measurement-free, closed loop on y
-    per = run.result.per_condition.to_pylist()  # noqa: F841 (kept for future detail)
     cl = [r for r in d.summary("closedloop", st.obs_primary, st.c_sweep, "scatter")
           if r["metric"] == "ct_rmse_m"]
     ctv = {(r["observer"], r["condition"]): r["mean"] for r in cl}

@@ -18,7 +18,6 @@ from wmbench.runs.base import SILENT, EpisodeSettings, Reporter, Unit, UnitStatu
 from wmbench.runs.logs import load_logs, unit_condition, world_for
 from wmbench.sim.geometry import wrap
 from wmbench.sim.landmarks import MAP_VERSION
-from wmbench.sim.reference import lemniscate, start_pose
 from wmbench.store.store import Store
 
 
@@ -153,8 +152,3 @@ def _closedloop_steps_table(observer: str, cond: Condition, log: Log, ct: np.nda
         "omega_cmd": log.u_cmd[sl][..., 1].ravel(), "outage": log.outage[sl].ravel(),
     })
 
-
-def reference_path(amplitude: np.ndarray, n_steps: int):
-    """The reference path and start pose used by an episode (for plots and rollouts)."""
-    path = lemniscate(amplitude, n_steps)
-    return path, start_pose(path)
