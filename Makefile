@@ -51,4 +51,4 @@ paper models eval rank report: install
 # The paper's selection question on four scenarios (configs/generalization.toml).
 generalization: install
 	$(WM) --jobs $(JOBS) study run configs/generalization.toml
-	$(WM) report --study configs/generalization.toml --out report/generalization
+	$(WM) --jobs $(JOBS) report --study configs/generalization.toml --out report/generalization

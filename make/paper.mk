@@ -16,7 +16,7 @@ RUN     = $(WM) --jobs $(JOBS) study run $(STUDY) $(SEL)
 
 paper:
 	$(RUN)
-	$(WM) report --study $(STUDY) $(SEL) --out $(OUT)
+	$(WM) --jobs $(JOBS) report --study $(STUDY) $(SEL) --out $(OUT)
 
 models:
 	$(RUN) --stage models
@@ -28,4 +28,4 @@ rank:
 	$(RUN)
 
 report:
-	$(WM) report --study $(STUDY) $(SEL) --out $(OUT)
+	$(WM) --jobs $(JOBS) report --study $(STUDY) $(SEL) --out $(OUT)

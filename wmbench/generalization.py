@@ -244,10 +244,11 @@ def run_generalization(store, g: Generalization, stages: list[str], executor=Non
                                                    "closedloop")))
     if "rank" in stages:
         def ranks() -> str:
-            for c in ctxs:
-                for spec in g.rank_specs():
-                    c.rank(store, spec)
-            return f"{len(ctxs) * len(g.rank_specs())} rank tables"
+            from wmbench.study import map_threads, rank_threads
+
+            todo = [(c, spec) for c in ctxs for spec in g.rank_specs()]
+            map_threads(lambda job: job[0].rank(store, job[1]), todo, rank_threads(executor))
+            return f"{len(todo)} rank tables"
         step("ranks", ranks)
     return times
 

@@ -409,6 +409,27 @@ def rank_options(study: Study, spec: RankSpec):
                        boot_seed=study.boot_seed, seed_bootstrap=spec.seed_bootstrap)
 
 
+def rank_threads(executor) -> int:
+    """Threads for a study's rank tables: one per worker the command was given (``--jobs``),
+    at most the cores here. A rank table is single-threaded DuckDB SQL and numpy (one
+    thread: sums in a fixed order), both of which release the GIL, and the tables are
+    independent: each is the same bytes whichever thread computes it."""
+    import os
+
+    return max(1, min(int(getattr(executor, "workers", 1) or 1), os.cpu_count() or 1))
+
+
+def map_threads(fn, items, threads: int) -> list:
+    """``[fn(x) for x in items]`` on ``threads`` threads (in order; the first error raised)."""
+    items = list(items)
+    if threads <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(min(threads, len(items))) as pool:
+        return list(pool.map(fn, items))
+
+
 def run_rank(store, ctx: StudyContext, spec: RankSpec, tseed: int):
     """One rank table at one training seed (cached by key; computed from the store)."""
     from wmbench.stats.catalog import get_metric
@@ -486,12 +507,12 @@ class _Runner:
         return f"{len(units)} units, {n_new} computed"
 
     def ranks(self) -> str:
-        n = 0
-        for ts in self.ctx.design.training_seeds:
-            for spec in rank_specs(self.ctx.study):
-                run_rank(self.store, self.ctx, spec, ts)
-                n += 1
-        return f"{n} rank tables"
+        todo = [(spec, ts) for ts in self.ctx.design.training_seeds
+                for spec in rank_specs(self.ctx.study)]
+        todo.sort(key=lambda job: -job[0].seed_bootstrap)  # the longest tables first
+        map_threads(lambda job: run_rank(self.store, self.ctx, *job), todo,
+                    rank_threads(self.executor))
+        return f"{len(todo)} rank tables"
 
     def run(self, stages: list[str]) -> None:
         ctx = self.ctx

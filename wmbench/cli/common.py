@@ -332,6 +332,14 @@ def get_executor():
     return make_executor(GLOBAL.jobs, scheduler)
 
 
+def render_processes() -> int:
+    """Processes a report draws its figures on: ``--jobs N`` (0 = every core), else one."""
+    jobs = GLOBAL.jobs
+    if jobs is None:
+        return 1
+    return max(1, int(jobs) or (os.cpu_count() or 1))
+
+
 def get_budget() -> int:
     from wmbench.runs.execute import DEFAULT_BUDGET
 

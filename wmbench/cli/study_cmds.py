@@ -16,6 +16,7 @@ from wmbench.cli.common import (
     get_budget,
     get_executor,
     get_store,
+    render_processes,
     stderr,
     stdout,
 )
@@ -109,6 +110,7 @@ def report(study: Annotated[Path | None, typer.Option(
     from wmbench.cli.common import seed_count
     from wmbench.generalization import is_generalization, load_generalization
     from wmbench.report.build import build
+    from wmbench.report.figures import Renderer
     from wmbench.report.generalization import build_generalization
     from wmbench.report.render import now, write_report
     from wmbench.store.store import _git_commit
@@ -116,19 +118,21 @@ def report(study: Annotated[Path | None, typer.Option(
 
     study = study_file(study)
     store = get_store()
-    if is_generalization(study):
-        if design or seeds is not None:
-            raise WmbenchError("--design and --seeds do not apply to a generalization study")
-        rep = build_generalization(store, load_generalization(study))
-    else:
-        st = load_study(study)
-        designs = _split(design) or list(st.designs)
-        for d in designs:
-            st.design(d)
-        n = seed_count(seeds) if seeds is not None else None
-        rep = build(store, st, designs, n)
-    paths = write_report(rep, out, {"study": str(study), "store": str(store.root),
-                                    "git": _git_commit(), "created": now()})
+    with Renderer(render_processes()) as renderer:  # its workers start while we read
+        if is_generalization(study):
+            if design or seeds is not None:
+                raise WmbenchError("--design and --seeds do not apply to a generalization "
+                                   "study")
+            rep = build_generalization(store, load_generalization(study))
+        else:
+            st = load_study(study)
+            designs = _split(design) or list(st.designs)
+            for d in designs:
+                st.design(d)
+            n = seed_count(seeds) if seeds is not None else None
+            rep = build(store, st, designs, n)
+        paths = write_report(rep, out, {"study": str(study), "store": str(store.root),
+                                        "git": _git_commit(), "created": now()}, renderer)
     if json:
         return emit_json({
             "report": {k: str(v) for k, v in paths.items()},

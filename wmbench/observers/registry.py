@@ -30,6 +30,7 @@ import inspect
 import os
 import re
 import sys
+import threading
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -193,6 +194,7 @@ _GROUPS: dict[str, list[str]] = {}
 _PROVIDERS: dict[str, Provider] = {}
 _ENTRY: dict[str, str] = {}  # entry-point observer name -> "module:attr"
 _LOADED = False
+_DISCOVER_LOCK = threading.RLock()
 PLUGIN_WARNINGS: list[str] = []
 
 
@@ -211,9 +213,14 @@ def register_provider(name: str, provider: Provider) -> None:
 def _discover() -> None:
     """Load the entry points of ``wmbench.observers`` once (providers and observer classes)."""
     global _LOADED
-    if _LOADED:
-        return
-    _LOADED = True
+    with _DISCOVER_LOCK:  # other threads wait until every entry point is registered
+        if _LOADED:
+            return
+        _LOADED = True  # before loading: a plug-in that resolves names while it loads
+        _load_entry_points()  # re-enters (same thread, reentrant lock) and sees it
+
+
+def _load_entry_points() -> None:
     found: dict[str, str] = {}
     try:
         for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):

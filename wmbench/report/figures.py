@@ -78,6 +78,76 @@ def all_formats(fig: Figure, dpi: int = DPI) -> dict[str, bytes]:
     return out
 
 
+class Renderer:
+    """Figures to bytes in every format (``all_formats``), on ``processes`` worker processes
+    when more than one: matplotlib draws in Python, so threads would not help, and a report's
+    two dozen figures in three formats are most of its time. A figure goes to a worker
+    pickled (the bytes are those of drawing it here); one that cannot be pickled is drawn
+    here. Start it early (``start``) and the workers import matplotlib while the report
+    reads the store."""
+
+    def __init__(self, processes: int = 1):
+        self.processes = max(1, int(processes))
+        self._pool = None
+
+    def start(self) -> Renderer:
+        if self.processes > 1 and self._pool is None:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(self.processes, mp_context=mp.get_context("spawn"),
+                                             initializer=_worker_init)
+        return self
+
+    def render(self, figs: Sequence[Figure]) -> list[dict[str, bytes]]:
+        import pickle
+
+        self.start()
+        if self._pool is None or len(figs) < 2:
+            return [all_formats(f) for f in figs]
+        jobs = []
+        for f in figs:
+            try:
+                jobs.append((f, self._pool.submit(_render_pickled, pickle.dumps(f))))
+            except Exception:  # noqa: BLE001 - an artist that does not pickle: draw it here
+                jobs.append((f, None))
+        return [self._result(f, job) for f, job in jobs]
+
+    @staticmethod
+    def _result(fig: Figure, job) -> dict[str, bytes]:
+        if job is not None:
+            try:
+                return job.result()
+            except Exception:  # noqa: BLE001 - a worker that failed or died: draw it here
+                pass
+        return all_formats(fig)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> Renderer:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _worker_init() -> None:
+    import importlib
+
+    matplotlib.use("Agg")
+    for backend in ("agg", "pdf", "svg"):  # imported once, before the first figure
+        importlib.import_module(f"matplotlib.backends.backend_{backend}")
+
+
+def _render_pickled(data: bytes) -> dict[str, bytes]:
+    import pickle
+
+    return all_formats(pickle.loads(data))
+
+
 def save(fig: Figure, path: Path | str, dpi: int = DPI) -> Path:
     """Write ``fig`` to ``path``; the format follows the extension (.png, .pdf, .svg)."""
     path = Path(path)

@@ -71,16 +71,20 @@ def _axis(rep: Report) -> str:
     return "scenario" if rep.claim_columns else "design"
 
 
-def write_report(rep: Report, out: Path, meta: dict) -> dict[str, Path]:
-    """Save figures and write index.md and index.html under ``out``; returns the paths."""
+def write_report(rep: Report, out: Path, meta: dict, renderer: F.Renderer | None = None
+                 ) -> dict[str, Path]:
+    """Save figures and write index.md and index.html under ``out``; returns the paths.
+    ``renderer``: draws the figures (default: here, one after the other)."""
     out.mkdir(parents=True, exist_ok=True)
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
     pngs: dict[tuple[str, str], bytes] = {}
     widths: dict[tuple[str, str], int] = {}
+    drawn = iter((renderer or F.Renderer()).render(
+        [f.figure for sec in rep.sections for f in sec.figures]))
     for sec in rep.sections:
         for f in sec.figures:
-            for fmt, data in F.all_formats(f.figure).items():
+            for fmt, data in next(drawn).items():
                 _atomic_write(figdir / f"{sec.design.name}-{f.id}.{fmt}", data)
                 if fmt == "png":
                     pngs[(sec.design.name, f.id)] = data

@@ -232,10 +232,13 @@ class DaskExecutor:
 
     # -- running ---------------------------------------------------------------------
     def run(self, tasks: Sequence, done: Callable[[Any, list], None],
-            tick: Callable[[int], None]) -> list[Failure]:
+            tick: Callable[[int], None], started: Callable[[], None] | None = None
+            ) -> list[Failure]:
         from distributed import Future, as_completed
 
         if not tasks:
+            if started is not None:
+                started()
             return []
         client = self._connect()
         tag = uuid.uuid4().hex[:8]
@@ -250,6 +253,8 @@ class DaskExecutor:
         futures = {f: (t, a) for f, t, a in zip(submitted, tasks, args, strict=True)}
         failures: list[Failure] = []
         try:
+            if started is not None:
+                started()
             for f in as_completed(list(futures), loop=client.loop):
                 t, a = futures.pop(f)
                 try:

@@ -41,7 +41,13 @@ class SerialExecutor:
     workers = 1
 
     def run(self, tasks: Sequence, done: Callable[[Any, list[Output]], None],
-            tick: Callable[[int], None]) -> list[Failure]:
+            tick: Callable[[int], None], started: Callable[[], None] | None = None
+            ) -> list[Failure]:
+        """Run ``tasks``; ``done(task, outputs)`` as each finishes. ``started``, called
+        once every task has been handed out and before the first ``done``, is where the
+        client checks what it must before writing (it overlaps the workers' first tasks)."""
+        if started is not None:
+            started()
         failures = []
         for t in tasks:
             try:
@@ -132,17 +138,19 @@ class PoolExecutor:
             self._finalizer.detach()
         self._pool = self._finalizer = None
 
-    def run(self, tasks, done, tick) -> list[Failure]:
+    def run(self, tasks, done, tick, started=None) -> list[Failure]:
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
         if not tasks or self.workers == 1 or (len(tasks) == 1 and self._pool is None):
-            return SerialExecutor().run(tasks, done, tick)
+            return SerialExecutor().run(tasks, done, tick, started)
         failures: list[Failure] = []
         broken = False
         pool = self._start()
         try:
             pending = {pool.submit(run_task, t): t for t in tasks}
+            if started is not None:
+                started()
             while pending:
                 finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
                 for f in finished:
@@ -221,14 +229,15 @@ def execute(store, targets: Sequence, *, force: bool = False,
         check = getattr(store, "check_writable", None)
         if check is not None:
             check()
-    preflight(store, [s.unit for s in pl.todo])
+    checks = [lambda: preflight(store, [s.unit for s in pl.todo])]  # before any write
     for s in pl.todo:
         if s.status == "damaged":
             rep.warn(f"recomputing damaged artifact {s.unit.kind}/{s.unit.key} "
                      f"({s.unit.label}): {s.reason}")
     failures: list[Failure] = []
     for units in pl.levels():
-        _compute(store, units, executor, rep, budget_bytes, run, failures)
+        _compute(store, units, executor, rep, budget_bytes, run, failures,
+                 checks.pop() if checks else None)
         if failures:
             break
     run.wall_s = time.perf_counter() - t0
@@ -277,7 +286,7 @@ def preflight(store, units: Sequence) -> None:
 
 
 def _compute(store, units, executor, rep: Reporter, budget_bytes, run: Run,
-             failures: list[Failure]) -> None:
+             failures: list[Failure], started=None) -> None:
     by_key = {u.key: u for u in units}
     tasks = build_tasks(store, units, budget_bytes=budget_bytes,
                         workers=getattr(executor, "workers", 1))
@@ -296,7 +305,7 @@ def _compute(store, units, executor, rep: Reporter, budget_bytes, run: Run,
     total = sum(t.ticks for t in tasks)
     what = tasks[0].label if len(tasks) == 1 else f"{len(units)} unit(s) in {len(tasks)} task(s)"
     with rep.progress(what, total) as tick:
-        failures += executor.run(tasks, done, tick)
+        failures += executor.run(tasks, done, tick, started)
     for f in failures:
         for u in f.task.produces:
             run.status[u.key] = "failed"

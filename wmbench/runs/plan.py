@@ -69,10 +69,22 @@ class Plan:
         return [s for s in self.steps if s.status == "blocked"]
 
     def levels(self) -> list[list[Any]]:
-        """Units to compute, grouped by dependency level (lowest first)."""
+        """Units to compute, grouped by dependency level (lowest first), each unit in the
+        latest level its downstream allows: a level waits for the whole level before it,
+        so a unit nothing downstream waits for (a closed loop beside the trajectories a
+        replay needs) runs in the last level, with the most work to balance the workers."""
+        todo = self.todo
+        top = max((s.level for s in todo), default=0)
+        keys = {s.unit.key for s in todo}
+        slack: dict[str, int] = {}  # levels between a unit and its last todo dependant
+        for s in sorted(todo, key=lambda s: -s.level):  # dependants (higher levels) first
+            d = slack.setdefault(s.unit.key, 0)
+            for up in s.unit.needs():
+                if up.key in keys:
+                    slack[up.key] = max(slack.get(up.key, 0), d + 1)
         out: dict[int, list] = {}
-        for s in self.todo:
-            out.setdefault(s.level, []).append(s.unit)
+        for s in todo:
+            out.setdefault(top - slack[s.unit.key], []).append(s.unit)
         return [out[k] for k in sorted(out)]
 
     def command(self, step: Step) -> str:
@@ -114,19 +126,27 @@ def _weights(store, ckpt) -> str | None:
     return w
 
 
-def bind(store, unit):
-    """``unit`` with its learned observer's weights hash bound (unchanged if none)."""
+def bind(store, unit, weights: dict[str, str | None] | None = None):
+    """``unit`` with its learned observer's weights hash bound (unchanged if none).
+    ``weights``: checkpoint key -> weights hash already read (filled in here)."""
     spec = getattr(unit, "observer", None)
     if spec is None or spec.model is None or spec.weights is not None:
         return unit
     from wmbench.runs.units import CheckpointUnit
 
-    w = _weights(store, CheckpointUnit(spec.model))
+    ckpt = CheckpointUnit(spec.model)
+    if weights is None:
+        w = _weights(store, ckpt)
+    elif ckpt.key in weights:
+        w = weights[ckpt.key]
+    else:
+        w = weights[ckpt.key] = _weights(store, ckpt)
     return unit if w is None else dataclasses.replace(unit, observer=spec.with_weights(w))
 
 
 def bind_all(store, units: Iterable) -> list:
-    return [bind(store, u) for u in units]
+    weights: dict[str, str | None] = {}  # each checkpoint's manifest read once
+    return [bind(store, u, weights) for u in units]
 
 
 # ---------------------------------------------------------------------------- status

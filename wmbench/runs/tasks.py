@@ -229,10 +229,39 @@ class LogArrays:
                                landmarks=sc.landmark_xy, dt=sc.dt)
 
 
+class TrajectoryTables:
+    """The verified trajectories tables the tasks of one level read, each read from the
+    store once: a level's replay and rollout tasks (one per observer and chunk) read the
+    same few artifacts over and over. Holds at most ``max_bytes`` of tables (least
+    recently used dropped first); the lock serializes the pool's feeder thread and the
+    main thread."""
+
+    def __init__(self, store, max_bytes: int = 256 << 20):
+        import threading
+
+        self.store, self.max_bytes = store, max_bytes
+        self._tables: dict[str, tuple[pa.Table, int]] = {}  # key -> (table, bytes)
+        self._bytes = 0
+        self._lock = threading.Lock()
+
+    def read(self, kind: str, key: str) -> pa.Table:
+        with self._lock:
+            hit = self._tables.pop(key, None)
+            if hit is None:
+                t = self.store.read(kind, key)
+                hit = (t, t.nbytes)
+                self._bytes += hit[1]
+            self._tables[key] = hit  # most recently used last
+            while self._bytes > self.max_bytes and len(self._tables) > 1:
+                self._bytes -= self._tables.pop(next(iter(self._tables)))[1]
+            return hit[0]
+
+
 class LazyLogs:
     """Trajectory logs a task reads, loaded when it runs (or when it is pickled to be
     sent to a worker), not when it is built: a plan of thousands of units holds only
-    the logs of the tasks in flight. The arrays are never kept on the client side."""
+    the logs of the tasks in flight. The arrays are never kept on the client side.
+    ``store``: the store, or a :class:`TrajectoryTables` over it shared by a level."""
 
     def __init__(self, store, parts: Sequence[Part]):
         self.store, self.parts, self._arrays = store, tuple(parts), None
@@ -323,7 +352,6 @@ class ReplayTask:
         return self.parts[0].unit.trajectories.episode.n_steps
 
     def run(self, tick: Tick = _NOTICK) -> list[Output]:
-        from wmbench.protocols.metrics import estimate_errors
         from wmbench.protocols.replay import run_observer
 
         t0 = time.perf_counter()
@@ -331,25 +359,36 @@ class ReplayTask:
         obs = _make(self.observer, self.params)
         est, _ = run_observer(obs, lg.pose0, lg.context(), lg.u_odo, lg.z, lg.mask,
                               progress=lambda k: tick())
-        errs = estimate_errors(est, lg.target)
-        ctl = _control_scores(lg, self.parts[0].unit.trajectories.episode, est)
-        ctl_run, ctl_step = ctl.per_run(), ctl.per_step()
-        wall = (time.perf_counter() - t0) / len(self.parts)
-        out, lo = [], 0
-        for p in self.parts:
-            sl = slice(lo, lo + p.n)
-            u: ReplayUnit = p.unit
-            seeds, conds = lg.seeds[sl], lg.conditions[sl]
-            per_run = {**_per_run(u.observer.name, conds, seeds),
-                       **{k: v[sl] for k, v in errs.items()},
-                       **{k: v[sl] for k, v in ctl_run.items()},
-                       **_obs_cols(u.observer, p.n), **_settings(u, p.n, u.trajectories)}
-            steps = _replay_steps(u, conds, seeds, est[sl], lg.target[sl],
-                                  {k: v[sl] for k, v in ctl_step.items()})
-            out.append(Output(u.key, p.lo, p.n, {"replay_steps": steps, "replay": pa.table(per_run)},
-                              wall))
-            lo += p.n
-        return out
+        bounds = np.cumsum([0, *(p.n for p in self.parts)])
+        return _replay_outputs([(p, slice(lo, hi)) for p, lo, hi in
+                                zip(self.parts, bounds[:-1], bounds[1:], strict=True)],
+                               lg, est, t0)
+
+
+def _replay_outputs(parts: Sequence[tuple[Part, slice]], lg: LogArrays, est: np.ndarray,
+                    t0: float) -> list[Output]:
+    """The replay tables of ReplayUnit parts, each with its rows of ``lg``, from the
+    replay's estimates ``est`` (B, T, 3) (``t0``: when the task started). Every score is a
+    function of a run's own rows: the rows of ``lg`` no part names change nothing."""
+    from wmbench.protocols.metrics import estimate_errors
+
+    errs = estimate_errors(est, lg.target)
+    ctl = _control_scores(lg, parts[0][0].unit.trajectories.episode, est)
+    ctl_run, ctl_step = ctl.per_run(), ctl.per_step()
+    wall = (time.perf_counter() - t0) / len(parts)
+    out = []
+    for p, sl in parts:
+        u: ReplayUnit = p.unit
+        seeds, conds = lg.seeds[sl], lg.conditions[sl]
+        per_run = {**_per_run(u.observer.name, conds, seeds),
+                   **{k: v[sl] for k, v in errs.items()},
+                   **{k: v[sl] for k, v in ctl_run.items()},
+                   **_obs_cols(u.observer, p.n), **_settings(u, p.n, u.trajectories)}
+        steps = _replay_steps(u, conds, seeds, est[sl], lg.target[sl],
+                              {k: v[sl] for k, v in ctl_step.items()})
+        out.append(Output(u.key, p.lo, p.n, {"replay_steps": steps, "replay": pa.table(per_run)},
+                          wall))
+    return out
 
 
 def _per_run(observer: str, conds: Sequence[Condition], seeds: np.ndarray) -> dict[str, Any]:
@@ -481,6 +520,9 @@ class RolloutTask:
     trajs: tuple[Part, ...]  # TrajectoriesUnit parts, in log row order
     units: tuple[RolloutUnit, ...]  # the units to emit (each on one of trajs' units)
     logs: LazyLogs
+    # ReplayUnit parts of the same observer, one per part of ``trajs`` (the same rows; None
+    # where none is wanted), or (): a measured rollout starts with that replay
+    replays: tuple[Part | None, ...] = ()
 
     @property
     def label(self) -> str:
@@ -489,7 +531,7 @@ class RolloutTask:
 
     @property
     def produces(self) -> list:
-        return list(self.units)
+        return [*self.units, *_units_of(p for p in self.replays if p is not None)]
 
     @property
     def ticks(self) -> int:
@@ -526,6 +568,10 @@ class RolloutTask:
             sl, p = rows[u.trajectories.key]
             table = _rollout_table(u, lg.seeds[sl], res.errors[(u.H, u.k)], sl)
             out.append(Output(u.key, p.lo, p.n, {"rollout": table}, wall))
+        if self.replays:
+            out += _replay_outputs([(rp, rows[p.unit.key][0]) for rp, p in
+                                    zip(self.replays, self.trajs, strict=True)
+                                    if rp is not None], lg, res.replay_est, t0)
         return out
 
 
@@ -789,7 +835,9 @@ def build_tasks(store, units: Sequence, max_runs: int | None = None,
     by_kind: dict[str, list] = {}
     for u in units:
         by_kind.setdefault(u.kind, []).append(u)
+    folded = _fold_replays(by_kind)
     tasks: list = []
+    tables = TrajectoryTables(store)  # the replays and rollouts of a level share their reads
     for kind, us in by_kind.items():
         size = _Sizing(kind, budget_bytes, max_runs, max(1, int(workers)), _work(kind, us))
         if kind == "trajectories":
@@ -803,11 +851,11 @@ def build_tasks(store, units: Sequence, max_runs: int | None = None,
                 for ch in size.chunks(_whole(group), group[0].trajectories.episode.n_steps):
                     traj_parts = [Part(p.unit.trajectories, p.lo, p.hi) for p in ch]
                     tasks.append(ReplayTask(spec, params, tuple(ch),
-                                            LazyLogs(store, traj_parts)))
+                                            LazyLogs(tables, traj_parts)))
         elif kind == "closedloop":
             tasks += _closedloop_tasks(store, us, size)
         elif kind == "rollout":
-            tasks += _rollout_tasks(store, us, size)
+            tasks += _rollout_tasks(store, us, size, tables, folded)
         elif kind == "errorshape":
             tasks += [ErrorShapeTask(u) for u in us]
         elif kind == "dataset":
@@ -816,7 +864,27 @@ def build_tasks(store, units: Sequence, max_runs: int | None = None,
             tasks += _train_tasks(store, us, workers)
         else:
             raise WmbenchError(f"no computation for artifact kind {kind!r}")
-    return tasks
+    return sorted(tasks, key=lambda t: -_work_estimate(t))  # stable: training keeps its order
+
+
+LEARNED_STEP_COST = 3  # a learned observer's step, in analytic observer steps (about)
+
+
+def _work_estimate(task) -> float:
+    """A rough cost of an evaluation task (runs x steps x observers, a learned observer
+    counted LEARNED_STEP_COST times) to hand out the largest first: the last tasks of a
+    level are then small, and no worker idles long while another finishes a big one.
+    Training and dataset tasks get 0 and keep their order (``make_groups`` balances)."""
+    cost = lambda spec: LEARNED_STEP_COST if spec.model is not None else 1  # noqa: E731
+    if isinstance(task, ClosedLoopTask):
+        return sum(p.n for p in task.runs) * task.ticks * sum(cost(o) for o in task.observers)
+    if isinstance(task, RolloutTask):
+        return sum(p.n for p in task.trajs) * task.ticks * cost(task.observer)
+    if isinstance(task, ReplayTask):
+        return sum(p.n for p in task.parts) * task.ticks * cost(task.observer)
+    if isinstance(task, TrajectoriesTask):
+        return sum(p.n for p in task.parts) * task.ticks
+    return 0.0
 
 
 def _group(units, key) -> dict:
@@ -852,7 +920,25 @@ def _closedloop_tasks(store, units: list[ClosedLoopUnit], size: _Sizing) -> list
     return tasks
 
 
-def _rollout_tasks(store, units: list[RolloutUnit], size: _Sizing) -> list:
+def _fold_replays(by_kind: dict[str, list]) -> dict[tuple[str, str], ReplayUnit]:
+    """Take out of ``by_kind["replay"]`` the replays that a measured rollout of the same
+    observer on the same trajectories computes anyway (the rollout's first pass is that
+    replay, run on the same rows): (observer id, trajectories key) -> replay unit."""
+    rolled = {(u.observer.id, u.trajectories.key) for u in by_kind.get("rollout", ())
+              if u.mode == "measured"}
+    folded = {(u.observer.id, u.trajectories.key): u for u in by_kind.get("replay", ())
+              if (u.observer.id, u.trajectories.key) in rolled}
+    if folded:
+        rest = [u for u in by_kind["replay"] if u.key not in {r.key for r in folded.values()}]
+        if rest:
+            by_kind["replay"] = rest
+        else:
+            del by_kind["replay"]
+    return folded
+
+
+def _rollout_tasks(store, units: list[RolloutUnit], size: _Sizing, tables,
+                   folded: dict[tuple[str, str], ReplayUnit]) -> list:
     tasks = []
     groups = _group(units, lambda u: (u.observer.id, u.trajectories.episode, u.mode, u.warmup,
                                       u.stride))
@@ -864,8 +950,14 @@ def _rollout_tasks(store, units: list[RolloutUnit], size: _Sizing) -> list:
         for ch in size.chunks(_whole(trajs), u0.trajectories.episode.n_steps):
             keys = {p.unit.key for p in ch}
             mine = tuple(u for u in group if u.trajectories.key in keys)
+            replays: tuple = ()
+            if u0.mode == "measured":
+                rus = [folded.get((u0.observer.id, p.unit.key)) for p in ch]
+                if any(rus):
+                    replays = tuple(None if r is None else Part(r, p.lo, p.hi)
+                                    for r, p in zip(rus, ch, strict=True))
             tasks.append(RolloutTask(u0.observer, params, u0.mode, u0.warmup, u0.stride, grid,
-                                     tuple(ch), mine, LazyLogs(store, ch)))
+                                     tuple(ch), mine, LazyLogs(tables, ch), replays))
     return tasks
 
 

@@ -476,6 +476,12 @@ class CheckpointUnit(UnitBase):
 
         return checkpoint_config(self.entry)
 
+    @functools.cached_property
+    def key(self) -> str:
+        # Every learned observer's unit hashes this key, and builds its own CheckpointUnit
+        # to do so: equal entries share one computation (a study plans thousands of units).
+        return _checkpoint_key(self)
+
     @property
     def label(self) -> str:
         return self.entry.name
@@ -486,6 +492,11 @@ class CheckpointUnit(UnitBase):
 
     def command(self) -> str:
         return self.entry.train_command()
+
+
+@functools.lru_cache(maxsize=4096)
+def _checkpoint_key(unit: CheckpointUnit) -> str:
+    return artifact_key(unit.kind, unit.config, unit.inputs)
 
 
 def dedupe(units) -> list:

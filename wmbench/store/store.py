@@ -22,6 +22,7 @@ a store path with ``*``, ``?`` or ``[`` in it is just a path.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 import re
@@ -332,7 +333,7 @@ class Store:
             "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data),
         }
         text = json.dumps(manifest, sort_keys=True, default=str)  # one line: C encoder
-        suffix = f".tmp-{os.getpid()}-{time.time_ns()}"
+        suffix = _temp_suffix()
         tmp_pq = r.path.with_name(r.path.name + suffix)
         tmp_js = r.manifest_path.with_name(r.manifest_path.name + suffix)
         try:
@@ -540,7 +541,7 @@ class Store:
         that cannot be is a temp file of a dead writer, for :meth:`clean_temp`). Returns
         the paths removed (empty when the artifact was not there)."""
         r = self.ref(kind, key)
-        suffix = f".tmp-{os.getpid()}-{time.time_ns()}"
+        suffix = _temp_suffix()
         moved: list[tuple[Path, Path]] = []
         if not r.path.parent.is_dir():
             return []
@@ -746,6 +747,16 @@ def _dir_lock(d: Path, shared: bool = False) -> Iterator[None]:
     finally:
         if fd is not None:
             os.close(fd)
+
+
+_TEMP_SEQ = itertools.count()
+
+
+def _temp_suffix() -> str:
+    """``.tmp-<pid>-<n>`` (TEMP_RE): unique across processes (pid) and across the threads of
+    one (a nanosecond clock and a counter: two threads writing at once, as a study's rank
+    tables do, never share a temporary name)."""
+    return f".tmp-{os.getpid()}-{time.time_ns()}{next(_TEMP_SEQ) % 1000:03d}"
 
 
 def _quote(v: Any) -> str:
