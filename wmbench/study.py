@@ -464,6 +464,10 @@ def run_study(store, study: Study, designs: list[str], stages: list[str], execut
     ctxs = [StudyContext(study, study.design(d), seeds if d == "paper" else None)
             for d in designs]
     runners = [_Runner(store, c, executor, rep or SILENT, budget, say, times) for c in ctxs]
+    if set(stages) & {"models", *EVAL_STAGES}:  # the workers import while we plan
+        prepare = getattr(executor, "prepare", None)
+        if prepare is not None:
+            prepare()
     if "models" in stages and len(runners) > 1:  # one plan: the workers share the queue
         from wmbench.runs.units import dedupe
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import hashlib
 import importlib
 import importlib.metadata
@@ -86,7 +87,7 @@ class ObserverSpec:
             out["weights"] = self.weights
         return out
 
-    @property
+    @functools.cached_property
     def id(self) -> str:
         """Short hash of ``identity()``: tells two versions of one observer name apart."""
         from wmbench.config import canonical_json

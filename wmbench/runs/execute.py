@@ -229,15 +229,28 @@ def execute(store, targets: Sequence, *, force: bool = False,
         check = getattr(store, "check_writable", None)
         if check is not None:
             check()
-    checks = [lambda: preflight(store, [s.unit for s in pl.todo])]  # before any write
+    preflight(store, [s.unit for s in pl.todo])  # while the workers start: before any write
     for s in pl.todo:
         if s.status == "damaged":
             rep.warn(f"recomputing damaged artifact {s.unit.kind}/{s.unit.key} "
                      f"({s.unit.label}): {s.reason}")
+    levels = pl.levels()
+    built: dict[int, list] = {}
+
+    def build(i: int) -> list:  # (a Dask executor's worker count asks the scheduler)
+        return built.pop(i, None) or build_tasks(store, levels[i], budget_bytes=budget_bytes,
+                                                 workers=getattr(executor, "workers", 1))
+
+    def started(i: int) -> None:
+        """While the workers run level i: the next level's tasks, unless they read what
+        level i makes when they are built."""
+        if i + 1 < len(levels) and not any(u.kind in READ_WHEN_BUILT for u in levels[i]):
+            built[i + 1] = build(i + 1)
+
     failures: list[Failure] = []
-    for units in pl.levels():
-        _compute(store, units, executor, rep, budget_bytes, run, failures,
-                 checks.pop() if checks else None)
+    for i, units in enumerate(levels):
+        _compute(store, units, build(i), executor, rep, run, failures,
+                 lambda i=i: started(i))
         if failures:
             break
     run.wall_s = time.perf_counter() - t0
@@ -285,11 +298,14 @@ def preflight(store, units: Sequence) -> None:
         obs.step(state, np.array([[1.0, 0.1], [0.8, -0.2]]), z, mask)
 
 
-def _compute(store, units, executor, rep: Reporter, budget_bytes, run: Run,
+# Kinds whose artifacts the tasks of the next level read when they are built (a training
+# stack loads its datasets), not when they run (trajectory logs are read as a task is sent).
+READ_WHEN_BUILT = ("dataset", "checkpoint")
+
+
+def _compute(store, units, tasks, executor, rep: Reporter, run: Run,
              failures: list[Failure], started=None) -> None:
     by_key = {u.key: u for u in units}
-    tasks = build_tasks(store, units, budget_bytes=budget_bytes,
-                        workers=getattr(executor, "workers", 1))
     pending: dict[str, list[Output]] = {}
 
     def done(task, outs: list[Output]) -> None:

@@ -228,6 +228,10 @@ class TrajectoriesUnit(UnitBase):
     def __post_init__(self) -> None:
         _check_condition(self.condition, self.episode)
 
+    @functools.cached_property
+    def key(self) -> str:
+        return _shared_key(self)
+
     @property
     def config(self):
         return {"protocol": "replay-log", "version": VERSIONS["trajectories"],
@@ -478,9 +482,7 @@ class CheckpointUnit(UnitBase):
 
     @functools.cached_property
     def key(self) -> str:
-        # Every learned observer's unit hashes this key, and builds its own CheckpointUnit
-        # to do so: equal entries share one computation (a study plans thousands of units).
-        return _checkpoint_key(self)
+        return _shared_key(self)
 
     @property
     def label(self) -> str:
@@ -495,7 +497,10 @@ class CheckpointUnit(UnitBase):
 
 
 @functools.lru_cache(maxsize=4096)
-def _checkpoint_key(unit: CheckpointUnit) -> str:
+def _shared_key(unit) -> str:
+    """The key of a unit that many others name as upstream and each build anew (a learned
+    observer's checkpoint, the trajectories of a replay or rollout): equal units share one
+    computation of it (a study plans thousands of units over a few dozen of these)."""
     return artifact_key(unit.kind, unit.config, unit.inputs)
 
 
