@@ -172,11 +172,11 @@ def test_two_workers_split_units_into_seed_ranges(plugins, tmp_path):
     from wmbench.runs.plan import bind_all, plan
     from wmbench.runs.tasks import build_tasks
 
-    res = api.closedloop("dr,ekf", "nominal,compound", 6, episode=api.episode(None, 40),
+    res = api.closedloop("dr,ekf", "nominal", 6, episode=api.episode(None, 40),
                          store=tmp_path, dry_run=True)
     units = [s.unit for s in plan(res.store, bind_all(res.store, res.units)).todo]
     tasks = build_tasks(res.store, units, workers=2)
-    assert len(tasks) == 4 and all(sum(p.n for p in t.runs) == 3 for t in tasks)
+    assert len(tasks) == 2 and all(sum(p.n for p in t.runs) == 3 for t in tasks)
     assert any(p.lo > 0 for t in tasks for p in t.runs)
     assert len(build_tasks(res.store, units, workers=1)) == 1
 

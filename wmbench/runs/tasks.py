@@ -779,10 +779,13 @@ def _params(store, spec: ObserverSpec):
     return read_params(store, CheckpointUnit(spec.model).key, spec.name)
 
 
-# Tasks per worker a level is split into when there are several workers: two lets the
-# scheduler even out unequal costs (conditions, observers); more would add each task's
-# fixed cost (a Python loop over the steps for every observer, pickling) once more.
-TASKS_PER_WORKER = 2
+# Tasks per worker each kind of a level is split into when there are several workers.
+# One: a level holds tasks of several kinds and observers, handed out largest first
+# (_work_estimate), which evens out their unequal costs; more tasks would add each task's
+# fixed cost (a Python loop over the steps for every observer, pickling) once more. The
+# paper's cold evaluation with --jobs 2: 29.4 s with one, 30.2 s with two
+# (docs/performance.md, "Executors").
+TASKS_PER_WORKER = 1
 # A task is not split below this many runs for the workers' sake: below it the per-step
 # fixed cost of every observer outweighs its batch (30 runs of the six primary observers
 # cost three times their share of a 240-run batch).
