@@ -224,3 +224,27 @@ def test_a_chunk_with_and_without_wanted_replays(tmp_path):
     execute(Store(apart), replays)
     assert _digests(store.root, ("replay", "replay_steps")) == _digests(
         apart, ("replay", "replay_steps"))
+
+
+def test_a_replay_is_carried_by_one_rollout_group_only(tmp_path):
+    """Two measured rollout groups of one observer on the same trajectories (another
+    warmup): the replay comes out of one of them, whole, and is written once."""
+    from wmbench.runs.execute import execute
+
+    ep, seeds = Episode(), (0, 1, 2)
+    dr = registry.resolve("dr")
+    replays = requests.replays(dr, _conds("nominal"), seeds, ep)
+    rollouts = (requests.rollouts(dr, _conds("nominal"), seeds, ep, [(20, None)])
+                + requests.rollouts(dr, _conds("nominal"), seeds, ep, [(20, None)], warmup=20))
+    store = Store(tmp_path / "s")
+    levels = plan(store, replays + rollouts).levels()
+    execute(store, levels[0])
+    tasks = build_tasks(store, levels[1], workers=2)
+    carried = [p for t in tasks for p in t.replays if p is not None]
+    assert sum(p.n for p in carried) == 3  # one group's chunks, covering the seeds once
+    run = execute(store, replays + rollouts)
+    assert run.status[replays[0].key] == "computed"
+    apart = tmp_path / "apart"
+    execute(Store(apart), replays)
+    assert _digests(store.root, ("replay", "replay_steps")) == _digests(
+        apart, ("replay", "replay_steps"))

@@ -43,9 +43,9 @@ class SerialExecutor:
     def run(self, tasks: Sequence, done: Callable[[Any, list[Output]], None],
             tick: Callable[[int], None], started: Callable[[], None] | None = None
             ) -> list[Failure]:
-        """Run ``tasks``; ``done(task, outputs)`` as each finishes. ``started``, called
-        once every task has been handed out and before the first ``done``, is where the
-        client checks what it must before writing (it overlaps the workers' first tasks)."""
+        """Run ``tasks``; ``done(task, outputs)`` as each finishes. ``started`` is called
+        once every task has been handed out, before the first ``done``: the client's own
+        work that can overlap the workers' (``execute`` builds the next level's tasks)."""
         if started is not None:
             started()
         failures = []

@@ -932,7 +932,8 @@ def _fold_replays(by_kind: dict[str, list]) -> dict[tuple[str, str], ReplayUnit]
     folded = {(u.observer.id, u.trajectories.key): u for u in by_kind.get("replay", ())
               if (u.observer.id, u.trajectories.key) in rolled}
     if folded:
-        rest = [u for u in by_kind["replay"] if u.key not in {r.key for r in folded.values()}]
+        taken = {r.key for r in folded.values()}
+        rest = [u for u in by_kind["replay"] if u.key not in taken]
         if rest:
             by_kind["replay"] = rest
         else:
@@ -950,15 +951,16 @@ def _rollout_tasks(store, units: list[RolloutUnit], size: _Sizing, tables,
         params = _params(store, u0.observer)
         trajs = list({u.trajectories.key: u.trajectories for u in group}.values())
         grid = tuple(dict.fromkeys((u.H, u.k) for u in group))
+        # this group's replays (all its chunks carry their seed ranges); no other group
+        # of the observer (another warmup or stride) writes them again
+        mine_replays = {t.key: folded.pop((u0.observer.id, t.key), None) for t in trajs} \
+            if u0.mode == "measured" else {}
         for ch in size.chunks(_whole(trajs), u0.trajectories.episode.n_steps):
             keys = {p.unit.key for p in ch}
             mine = tuple(u for u in group if u.trajectories.key in keys)
-            replays: tuple = ()
-            if u0.mode == "measured":
-                rus = [folded.get((u0.observer.id, p.unit.key)) for p in ch]
-                if any(rus):
-                    replays = tuple(None if r is None else Part(r, p.lo, p.hi)
-                                    for r, p in zip(rus, ch, strict=True))
+            rus = [mine_replays.get(p.unit.key) for p in ch]
+            replays = tuple(None if r is None else Part(r, p.lo, p.hi)
+                            for r, p in zip(rus, ch, strict=True)) if any(rus) else ()
             tasks.append(RolloutTask(u0.observer, params, u0.mode, u0.warmup, u0.stride, grid,
                                      tuple(ch), mine, LazyLogs(tables, ch), replays))
     return tasks
