@@ -248,3 +248,19 @@ def test_a_replay_is_carried_by_one_rollout_group_only(tmp_path):
     execute(Store(apart), replays)
     assert _digests(store.root, ("replay", "replay_steps")) == _digests(
         apart, ("replay", "replay_steps"))
+
+
+def test_a_unit_that_comes_back_incomplete_is_an_error_not_a_silent_gap(tmp_path):
+    from wmbench.errors import WmbenchError
+    from wmbench.runs.execute import SerialExecutor, execute
+
+    class Lossy(SerialExecutor):  # a buggy executor: drops each task's last output
+        def run(self, tasks, done, tick, started=None):
+            return super().run(tasks, lambda t, outs: done(t, outs[:-1]), tick, started)
+
+    units = requests.closedloops(registry.resolve("dr"), _conds("nominal,compound"), (0, 1),
+                                 Episode())
+    store = Store(tmp_path / "s")
+    with pytest.raises(WmbenchError, match="1 unit\\(s\\) came back incomplete"):
+        execute(store, units, executor=Lossy())
+    assert len(list((tmp_path / "s" / "closedloop").glob("*.parquet"))) == 1

@@ -325,6 +325,10 @@ def _compute(store, units, tasks, executor, rep: Reporter, run: Run,
     for f in failures:
         for u in f.task.produces:
             run.status[u.key] = "failed"
+    torn = [u for u in units if run.status.get(u.key) == "todo"]
+    if torn:  # a bug in the tasks, never a state to leave silently
+        raise WmbenchError(f"internal error: {len(torn)} unit(s) came back incomplete "
+                           f"({', '.join(u.label for u in torn[:3])}); they were not written")
 
 
 def _write(store, unit, outs: list[Output]) -> None:
