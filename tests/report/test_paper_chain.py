@@ -42,7 +42,11 @@ def test_mini_study_end_to_end(mini_chain):
 
     store = mini_chain.store
     before = {p: p.stat().st_mtime_ns for p in store.rglob("*.parquet")}
+    figs = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in (out / "figures").iterdir()}
     second = mini_chain.rerun()
     assert second.returncode == 0, second.stderr[-3000:]
     after = {p: p.stat().st_mtime_ns for p in store.rglob("*.parquet")}
     assert after == before, "the second run rewrote or added artifacts"
+    # and the report drew no figure again: same inputs, same code (figures.FigureCache)
+    assert {p: (p.stat().st_mtime_ns, p.read_bytes())
+            for p in (out / "figures").iterdir()} == figs

@@ -110,7 +110,7 @@ def report(study: Annotated[Path | None, typer.Option(
     from wmbench.cli.common import seed_count
     from wmbench.generalization import is_generalization, load_generalization
     from wmbench.report.build import build
-    from wmbench.report.figures import Renderer
+    from wmbench.report.figures import FIGURE_CACHE, Renderer
     from wmbench.report.generalization import build_generalization
     from wmbench.report.render import now, write_report
     from wmbench.store.store import _git_commit
@@ -118,7 +118,9 @@ def report(study: Annotated[Path | None, typer.Option(
 
     study = study_file(study)
     store = get_store()
-    with Renderer(render_processes()) as renderer:  # its workers start while we read
+    with Renderer(render_processes()) as renderer:
+        if not (out / "figures" / FIGURE_CACHE).is_file():  # nothing drawn there yet:
+            renderer.start()  # its workers start while we read
         if is_generalization(study):
             if design or seeds is not None:
                 raise WmbenchError("--design and --seeds do not apply to a generalization "

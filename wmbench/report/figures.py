@@ -11,6 +11,7 @@ gather the entries of every axis of the figure, twin axes included.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Callable, Sequence
@@ -43,12 +44,154 @@ _METADATA = {"png": {"Software": None}, "pdf": {"CreationDate": None, "Producer"
 
 
 def styled(fn: Callable) -> Callable:
-    """Run ``fn`` (a figure builder) inside ``rc_context(STYLE)``."""
+    """Run ``fn`` (a figure builder) inside ``rc_context(STYLE)``. The figure remembers
+    what built it (``figure_key``)."""
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         with matplotlib.rc_context(STYLE):
-            return fn(*args, **kwargs)
+            fig = fn(*args, **kwargs)
+        fig._wmbench_built = (fn.__module__, fn.__name__, args, kwargs)
+        return fig
     return wrapper
+
+
+def recorded(fn: Callable) -> Callable:
+    """Mark ``fn`` (a figure builder drawn under the caller's style) so that its figures
+    remember what built them (``figure_key``), as ``styled`` does."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        fig = fn(*args, **kwargs)
+        fig._wmbench_built = (fn.__module__, fn.__name__, args, kwargs)
+        return fig
+    return wrapper
+
+
+# ------------------------------------------------------------------------------ cache
+FIGURE_CACHE = ".figures.json"  # in a report's figures/ folder: stem -> key, file hashes
+
+
+@functools.lru_cache(maxsize=8)
+def _code_fingerprint(module: str = __name__) -> str:
+    """What else decides a figure's bytes: the source of the builder's module, of this
+    one and of the display names, matplotlib's version, the formats and the resolution."""
+    import hashlib
+    import importlib
+    import inspect
+
+    h = hashlib.sha256()
+    for name in dict.fromkeys((module, __name__, "wmbench.report.names")):
+        try:
+            h.update(inspect.getsource(importlib.import_module(name)).encode())
+        except (ImportError, OSError, TypeError):  # no source to read: never reuse one
+            return ""
+    h.update(f"{matplotlib.__version__}|{np.__version__}|{FORMATS}|{DPI}".encode())
+    return h.hexdigest()
+
+
+def _feed(h, v) -> bool:
+    """Hash a builder argument by type and value; False for a type it does not know."""
+    if v is None or isinstance(v, (bool, int, str)):
+        h.update(f"{type(v).__name__}:{v!r};".encode())
+    elif isinstance(v, float):
+        h.update(f"float:{v.hex()};".encode())
+    elif isinstance(v, np.generic):
+        return _feed(h, v.item())
+    elif isinstance(v, np.ndarray):
+        if v.dtype.hasobject:
+            return _feed(h, v.tolist())
+        h.update(f"nd:{v.dtype.str}:{v.shape};".encode())
+        h.update(np.ascontiguousarray(v).tobytes())
+    elif isinstance(v, (list, tuple)):
+        h.update(f"{type(v).__name__}:{len(v)}[".encode())
+        if not all(_feed(h, x) for x in v):
+            return False
+        h.update(b"]")
+    elif dataclasses.is_dataclass(v) and not isinstance(v, type):
+        h.update(f"dc:{type(v).__module__}.{type(v).__qualname__}(".encode())
+        for f in dataclasses.fields(v):
+            if not (_feed(h, f.name) and _feed(h, getattr(v, f.name))):
+                return False
+        h.update(b")")
+    elif isinstance(v, dict):
+        h.update(f"dict:{len(v)}{{".encode())
+        for k, x in v.items():  # insertion order: it is the order the builder sees
+            if not (_feed(h, k) and _feed(h, x)):
+                return False
+        h.update(b"}")
+    else:
+        return False
+    return True
+
+
+def figure_key(fig: Figure) -> str | None:
+    """A content hash of what a figure's bytes depend on: its builder, the builder's
+    arguments, and ``_code_fingerprint()``; None for a figure built elsewhere or from an
+    argument whose value cannot be hashed (it is then always drawn)."""
+    import hashlib
+
+    built = getattr(fig, "_wmbench_built", None)
+    if built is None:
+        return None
+    module, name, args, kwargs = built
+    code = _code_fingerprint(module)
+    if not code:
+        return None
+    h = hashlib.sha256(f"wmbench-figure-1|{code}|{module}.{name}|".encode())
+    if not (_feed(h, list(args)) and _feed(h, dict(sorted(kwargs.items())))):
+        return None
+    return h.hexdigest()
+
+
+class FigureCache:
+    """The figures already in a report folder, by the key of what drew them.
+
+    ``<figures>/.figures.json`` maps a figure's file stem to its ``figure_key`` and the
+    sha256 of each of its files. A figure is reused only when its key is the same and
+    every one of its files is present with the same sha256 (a file edited or removed
+    since is drawn again); anything else about the record is a miss, never an error."""
+
+    def __init__(self, folder: Path):
+        import json
+
+        self.folder = Path(folder)
+        self.path = self.folder / FIGURE_CACHE
+        try:
+            raw = json.loads(self.path.read_text("utf-8"))
+        except (OSError, ValueError):
+            raw = {}
+        self.entries: dict = raw if isinstance(raw, dict) else {}
+
+    def get(self, stem: str, key: str | None) -> dict[str, bytes] | None:
+        import hashlib
+
+        e = self.entries.get(stem)
+        if key is None or not isinstance(e, dict) or e.get("key") != key or \
+                not isinstance(e.get("sha256"), dict) or set(e["sha256"]) != set(FORMATS):
+            return None
+        out = {}
+        for fmt in FORMATS:
+            try:
+                data = (self.folder / f"{stem}.{fmt}").read_bytes()
+            except OSError:
+                return None
+            if hashlib.sha256(data).hexdigest() != e["sha256"][fmt]:
+                return None
+            out[fmt] = data
+        return out
+
+    def put(self, stem: str, key: str | None, files: dict[str, bytes]) -> None:
+        import hashlib
+
+        if key is None:
+            self.entries.pop(stem, None)
+            return
+        self.entries[stem] = {"key": key, "sha256": {
+            fmt: hashlib.sha256(data).hexdigest() for fmt, data in files.items()}}
+
+    def encode(self) -> bytes:
+        import json
+
+        return json.dumps(self.entries, sort_keys=True, indent=1).encode()
 
 
 def to_bytes(fig: Figure, fmt: str = "png", dpi: int = DPI) -> bytes:
@@ -84,7 +227,8 @@ class Renderer:
     two dozen figures in three formats are most of its time. A figure goes to a worker
     pickled (the bytes are those of drawing it here); one that cannot be pickled is drawn
     here. Start it early (``start``) and the workers import matplotlib while the report
-    reads the store."""
+    reads the store; otherwise they start with the first ``render`` of two figures or
+    more (a report whose figures are all reused starts none)."""
 
     def __init__(self, processes: int = 1):
         self.processes = max(1, int(processes))
@@ -102,6 +246,8 @@ class Renderer:
     def render(self, figs: Sequence[Figure]) -> list[dict[str, bytes]]:
         import pickle
 
+        if not figs:
+            return []
         self.start()
         if self._pool is None or len(figs) < 2:
             return [all_formats(f) for f in figs]
@@ -128,7 +274,7 @@ class Renderer:
             self._pool = None
 
     def __enter__(self) -> Renderer:
-        return self.start()
+        return self
 
     def __exit__(self, *exc) -> None:
         self.close()

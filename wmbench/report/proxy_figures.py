@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from wmbench.report.figures import recorded
 from wmbench.stats.proxies import ProxyResult
 from wmbench.stats.rank import STATISTICS
 
@@ -50,6 +51,7 @@ def _limits(lo: np.ndarray, hi: np.ndarray, point: np.ndarray, n_focus: int
     return a - pad, b + pad
 
 
+@recorded
 def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_mean"),
                   unit: str = "m", top: int | None = None, focus: float = 0.9) -> Figure:
     """One panel per statistic (default: pooled rho and mean regret), one row per score in
@@ -106,6 +108,7 @@ def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_me
     return fig
 
 
+@recorded
 def heldout_plot(result: ProxyResult, top: int | None = None) -> Figure:
     """Left: the share of splits whose selection half chooses each score; right: each
     score's criterion on the evaluation halves (bar: 2.5-97.5% over splits, tick: mean).

@@ -80,12 +80,27 @@ def write_report(rep: Report, out: Path, meta: dict, renderer: F.Renderer | None
     figdir.mkdir(exist_ok=True)
     pngs: dict[tuple[str, str], bytes] = {}
     widths: dict[tuple[str, str], int] = {}
-    drawn = iter((renderer or F.Renderer()).render(
-        [f.figure for sec in rep.sections for f in sec.figures]))
+    # a figure whose inputs and drawing code are those of the files already there is
+    # not drawn again (F.FigureCache); the others are drawn, on the renderer's workers
+    cache = F.FigureCache(figdir)
+    figs = [(f"{sec.design.name}-{f.id}", f.figure) for sec in rep.sections
+            for f in sec.figures]
+    keys = [F.figure_key(fig) for _, fig in figs]
+    files = [cache.get(stem, k) for (stem, _), k in zip(figs, keys, strict=True)]
+    todo = [i for i, got in enumerate(files) if got is None]
+    for i, got in zip(todo, (renderer or F.Renderer()).render([figs[i][1] for i in todo]),
+                      strict=True):
+        stem = figs[i][0]
+        for fmt, data in got.items():
+            _atomic_write(figdir / f"{stem}.{fmt}", data)
+        cache.put(stem, keys[i], got)
+        files[i] = got
+    if todo:
+        _atomic_write(cache.path, cache.encode())
+    drawn = iter(files)
     for sec in rep.sections:
         for f in sec.figures:
             for fmt, data in next(drawn).items():
-                _atomic_write(figdir / f"{sec.design.name}-{f.id}.{fmt}", data)
                 if fmt == "png":
                     pngs[(sec.design.name, f.id)] = data
             # shown a third above print size (CSS px are 1/96 inch: 8 pt text is 14 px,

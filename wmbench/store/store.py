@@ -58,6 +58,8 @@ PREFIX_RE = re.compile(r"[0-9a-f]{1,20}")
 SHA_RE = re.compile(r"[0-9a-f]{64}")
 TEMP_RE = re.compile(r"(?P<base>.+)\.tmp-(?P<pid>[0-9]+)-(?P<ns>[0-9]+)")
 QUARANTINE = ".quarantine"
+JOURNAL = ".verified"  # <root>/.verified: signatures of artifacts verified (Store.verify)
+JOURNAL_FLUSH = 512  # pending journal lines written in one append
 REPAIR_HINT = "run wmbench artifacts verify --repair"
 # A reader that sees a size/sha256 mismatch re-reads manifest and data this many
 # times (sleeping RETRY_SLEEP_S * attempt) before it calls the artifact damaged.
@@ -203,12 +205,22 @@ class Store:
         # not been touched since (same inode, size, mtime and ctime) is not re-hashed by
         # verify() in this process. read() always hashes the bytes it parses.
         self._verified: dict[tuple[str, str], tuple] = {}
+        # The same memo across processes: <root>/.verified, one line per verify that
+        # passed (kind, key, both signatures), read once, appended to (see verify()).
+        self._journal_read = False
+        self._journal_new: list[str] = []
+        self._refs: dict[tuple[str, str], ArtifactRef] = {}
 
     # -- addressing -------------------------------------------------------------
     def ref(self, kind: str, key: str) -> ArtifactRef:
-        d = self.root / check_kind(kind)
-        check_key(key)
-        return ArtifactRef(kind, key, d / f"{key}.parquet", d / f"{key}.json")
+        r = self._refs.get((kind, key))
+        if r is None:
+            d = self.root / check_kind(kind)
+            check_key(key)
+            r = ArtifactRef(kind, key, d / f"{key}.parquet", d / f"{key}.json")
+            if len(self._refs) < 1_000_000:
+                self._refs[(kind, key)] = r
+        return r
 
     def exists(self, kind: str, key: str) -> bool:
         """Both files are present (cheap; says nothing about integrity: see :meth:`check`)."""
@@ -257,15 +269,87 @@ class Store:
 
         Intact: the manifest is a JSON object naming this kind and key, with the
         sha256, size and row count of the Parquet file, which matches all three.
+
+        An artifact whose two files have not been touched since it last passed (same
+        inode, size, mtime and ctime: any write, rename or chmod changes the ctime,
+        which no program can set back) is not read again: the signatures of passed
+        checks are kept in memory and in ``<root>/.verified``, so a later process (a
+        warm ``study run``, the report) trusts what an earlier one checked. The bytes a
+        read parses are still always hashed (:meth:`read`), and ``wmbench artifacts
+        verify`` (:meth:`scan`) always reads everything.
         """
         r = self.ref(kind, key)
         sig = _signature(r)
-        if sig is not None and self._verified.get((kind, key)) == sig:
-            return None
+        if sig is not None:
+            if not self._journal_read:
+                self._read_journal()
+            if self._verified.get((kind, key)) == sig:
+                return None
         reason = self._examine(r)[3]
         if reason is None and sig is not None and _signature(r) == sig:
             self._verified[(kind, key)] = sig
+            self._journal_add(kind, key, sig)
         return reason
+
+    # -- the verification journal (<root>/.verified) --------------------------------
+    def _read_journal(self) -> None:
+        """Load the signatures of earlier passed checks (a malformed line is skipped: the
+        journal is only ever a reason not to re-read an artifact that has not changed)."""
+        self._journal_read = True
+        try:
+            text = (self.root / JOURNAL).read_text("ascii", errors="replace")
+        except OSError:
+            return
+        lines = text.splitlines()
+        known: dict[tuple[str, str], tuple] = {}
+        for line in lines:  # a later line (a rewritten artifact checked again) wins
+            parts = line.split(" ")
+            if len(parts) != 10 or not KIND_RE.fullmatch(parts[0]) or \
+                    not KEY_RE.fullmatch(parts[1]):
+                continue
+            try:
+                n = [int(v) for v in parts[2:]]
+            except ValueError:
+                continue
+            known[(parts[0], parts[1])] = (tuple(n[:4]), tuple(n[4:]))
+        known.update(self._verified)
+        self._verified = known
+        if len(lines) > 2 * len(known) + 1000:  # mostly superseded lines: write it anew
+            body = "".join(" ".join([k, key, *(str(v) for f in sig for v in f)]) + "\n"
+                           for (k, key), sig in known.items())
+            tmp = self.root / (JOURNAL + _temp_suffix())
+            try:
+                tmp.write_text(body, "ascii")
+                os.replace(tmp, self.root / JOURNAL)
+            except OSError:
+                try:
+                    tmp.unlink(missing_ok=True)
+                except OSError:
+                    pass
+
+    def _journal_add(self, kind: str, key: str, sig: tuple) -> None:
+        if not self._journal_new:
+            import atexit
+
+            atexit.register(self.flush_journal)
+        self._journal_new.append(" ".join([kind, key, *(str(v) for f in sig for v in f)]))
+        if len(self._journal_new) >= JOURNAL_FLUSH:
+            self.flush_journal()
+
+    def flush_journal(self) -> None:
+        """Append the signatures verified since the last flush to ``<root>/.verified``
+        (one write in append mode; nothing when the store folder does not exist)."""
+        lines, self._journal_new = self._journal_new, []
+        if not lines or not self.root.is_dir():
+            return
+        try:
+            fd = os.open(self.root / JOURNAL, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(fd, ("\n".join(lines) + "\n").encode("ascii"))
+            finally:
+                os.close(fd)
+        except OSError:
+            pass  # a read-only store: the next process verifies again
 
     def check(self, kind: str, key: str) -> None:
         """Verify one artifact (see :meth:`verify`); DamagedArtifact if it fails."""
@@ -348,6 +432,7 @@ class Store:
             with _dir_lock(r.path.parent):
                 os.replace(tmp_pq, r.path)
                 os.replace(tmp_js, r.manifest_path)
+                sig = _signature(r)  # the pair just written: verified by construction
         except OSError as e:
             raise WmbenchError(f"cannot write artifact {kind}/{key} in {self.root}: "
                                f"{_oserr(e)}") from None
@@ -357,6 +442,9 @@ class Store:
                     t.unlink()
                 except OSError:
                     pass
+        if sig is not None:
+            self._verified[(kind, key)] = sig
+            self._journal_add(kind, key, sig)
         return r
 
     def check_writable(self, kinds: Iterable[str] = ()) -> None:
