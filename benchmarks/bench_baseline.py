@@ -167,7 +167,8 @@ def library(conds: list[Condition], seeds: list[int], sc: Scenario, T: int
     t0 = time.perf_counter()
     world = draw_world(conds, seeds, "closedloop", T, False, sc)
     t1 = time.perf_counter()
-    log, path = run_episodes(world, sc, "pure_pursuit", "paper", [DeadReckoning(), EKF()])
+    log, path = run_episodes(world, sc, "pure_pursuit", "paper", [DeadReckoning(), EKF()],
+                             record_sensing=False)  # as `wmbench closedloop` runs it
     t2 = time.perf_counter()
     m, _ = closedloop_metrics(path, log.target, log.est, log.u_cmd, log.outage, sc.cross_track,
                               sc.dt)

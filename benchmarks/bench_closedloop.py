@@ -35,7 +35,8 @@ def sweep(cs, ss, observers):
     t0 = time.perf_counter()
     world = draw_world(cs, ss, "closedloop", 220, False, sc)
     t1 = time.perf_counter()
-    log, path = run_episodes(world, sc, "pure_pursuit", "paper", observers)
+    log, path = run_episodes(world, sc, "pure_pursuit", "paper", observers,
+                             record_sensing=False)  # as `wmbench closedloop` runs it
     m, _ = closedloop_metrics(path, log.target, log.est, log.u_cmd, log.outage, sc.cross_track,
                               sc.dt)
     t2 = time.perf_counter()

@@ -16,7 +16,7 @@ Every function takes ``store`` (a path or Store; default ``$WMBENCH_STORE`` or
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,9 +45,35 @@ class Result:
     plan: Plan
     store: Store
     table: pa.Table | None = None  # per-run rows of the targets
-    summary: pa.Table | None = None  # seed summaries (observer, condition, metric, ...)
-    rows: list[dict[str, Any]] = field(default_factory=list)  # kind-specific extra rows
     wall_s: float = 0.0
+    # ``summary`` (seed summaries: observer, condition, metric, ...) and ``rows``
+    # (kind-specific extra rows) are read from the store when first asked for, so a
+    # command that shows neither (--quiet) reads nothing back; or set them
+    summarize: Callable[[], pa.Table | None] | None = field(default=None, repr=False)
+    load_rows: Callable[[], list[dict[str, Any]]] | None = field(default=None, repr=False)
+    _summary: pa.Table | None = field(default=None, repr=False)
+    _rows: list[dict[str, Any]] | None = field(default=None, repr=False)
+
+    @property
+    def summary(self) -> pa.Table | None:
+        if self._summary is None and self.summarize is not None:
+            self._summary, self.summarize = self.summarize(), None
+        return self._summary
+
+    @summary.setter
+    def summary(self, value: pa.Table | None) -> None:
+        self._summary, self.summarize = value, None
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        if self._rows is None:
+            self._rows = self.load_rows() if self.load_rows is not None else []
+            self.load_rows = None
+        return self._rows
+
+    @rows.setter
+    def rows(self, value: list[dict[str, Any]]) -> None:
+        self._rows, self.load_rows = value, None
 
     @property
     def n_cached(self) -> int:
@@ -117,11 +143,14 @@ def _result(store, targets, run, pl, summary_metrics=None) -> Result:
               for u in targets]
     res = Result(targets, status, pl, store, wall_s=run.wall_s if run else 0.0)
     if run is not None and summary_metrics is not None and targets:
-        from wmbench.stats.summary import summarize
+        def summarize_targets() -> pa.Table:
+            from wmbench.stats.summary import summarize
 
-        res.summary = summarize(res.files(), list(dict.fromkeys(
-            u.observer.name for u in targets)), list(dict.fromkeys(
-                u.condition.name for u in targets)), summary_metrics)
+            return summarize(res.files(), list(dict.fromkeys(
+                u.observer.name for u in targets)), list(dict.fromkeys(
+                    u.condition.name for u in targets)), summary_metrics)
+
+        res.summarize = summarize_targets
     return res
 
 
@@ -189,7 +218,7 @@ def rollout(observers: str | Sequence[str], conds: str | Sequence[str],
                       reporter, budget)
     res = _result(st, t, run, pl)
     if run is not None:
-        res.rows = rollout_scores(st, t)
+        res.load_rows = lambda: rollout_scores(st, t)
     return res
 
 

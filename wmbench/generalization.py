@@ -244,7 +244,8 @@ def run_generalization(store, g: Generalization, stages: list[str], executor=Non
                                                    "closedloop")))
     if "rank" in stages:
         def ranks() -> str:
-            from wmbench.study import map_threads, rank_threads
+            from wmbench.study import rank_threads
+            from wmbench.threads import map_threads
 
             todo = [(c, spec) for c in ctxs for spec in g.rank_specs()]
             map_threads(lambda job: job[0].rank(store, job[1]), todo, rank_threads(executor))

@@ -17,6 +17,7 @@ from typing import Any
 
 from wmbench.config import CONFIG_DIR, read_toml
 from wmbench.errors import WmbenchError
+from wmbench.threads import map_threads
 
 
 def _csv(v: Any, what: str) -> str:
@@ -417,17 +418,6 @@ def rank_threads(executor) -> int:
     import os
 
     return max(1, min(int(getattr(executor, "workers", 1) or 1), os.cpu_count() or 1))
-
-
-def map_threads(fn, items, threads: int) -> list:
-    """``[fn(x) for x in items]`` on ``threads`` threads (in order; the first error raised)."""
-    items = list(items)
-    if threads <= 1 or len(items) <= 1:
-        return [fn(x) for x in items]
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(min(threads, len(items))) as pool:
-        return list(pool.map(fn, items))
 
 
 def run_rank(store, ctx: StudyContext, spec: RankSpec, tseed: int):

@@ -65,3 +65,45 @@ def test_recovery_time_by_hand():
     # censored at the episode end, (10 - 8) * 0.1 = 0.2 s. Mean 0.2 s.
     assert np.allclose(recovery_times(ct, out, 0.1), [0.2])
     assert np.isnan(recovery_times(ct, np.zeros_like(out), 0.1))[0]
+
+
+class _Spy:
+    """Dead reckoning that records the measurements it is handed."""
+
+    name = "spy"
+
+    def __init__(self, reads: bool):
+        self.reads_measurements = reads
+        self.seen = []
+        self.dr = DeadReckoning()
+
+    def init(self, pose0, ctx):
+        return self.dr.init(pose0, ctx)
+
+    def step(self, state, u_odo, z, mask):
+        self.seen.append((z.copy(), mask.copy()))
+        return self.dr.step(state, u_odo, z, mask)
+
+
+def test_a_closed_loop_that_keeps_no_sensing_record_has_the_same_numbers():
+    """record_sensing=False (what `wmbench closedloop` runs): z and mask are not kept and
+    only observers that read measurements are sensed for; every number is the same."""
+    cs = load_conditions().resolve("nominal,compound,n_landmarks=2")
+    w = draw_world(cs, [3, 7, 1], "closedloop", 220, False, SC)
+    spy_off, spy_on = _Spy(False), _Spy(True)
+    full, _ = run_episodes(w, SC, "pure_pursuit", "paper",
+                           [DeadReckoning(), EKF(), _Spy(False), EKF()])
+    lean, _ = run_episodes(w, SC, "pure_pursuit", "paper",
+                           [DeadReckoning(), EKF(), spy_off, EKF()], record_sensing=False)
+    for f in ("states", "target", "u_cmd", "u_odo", "est"):
+        assert np.array_equal(getattr(full, f), getattr(lean, f)), f
+    assert lean.z is None and lean.mask is None and full.z is not None
+    # the observer that does not read measurements was handed none; one that does, was
+    assert all(not m.any() and not z.any() for z, m in spy_off.seen)
+    run_episodes(w, SC, "pure_pursuit", "paper", [DeadReckoning(), spy_on],
+                 record_sensing=False)
+    assert any(m.any() for _, m in spy_on.seen)
+    # and a loop of observers that all ignore measurements senses nothing at all
+    only_dr, _ = run_episodes(w, SC, "pure_pursuit", "paper", [DeadReckoning()],
+                              record_sensing=False)
+    assert np.array_equal(only_dr.est, full.est[:3])

@@ -132,7 +132,7 @@ def report(study: Annotated[Path | None, typer.Option(
             for d in designs:
                 st.design(d)
             n = seed_count(seeds) if seeds is not None else None
-            rep = build(store, st, designs, n)
+            rep = build(store, st, designs, n, threads=render_processes())
         paths = write_report(rep, out, {"study": str(study), "store": str(store.root),
                                         "git": _git_commit(), "created": now()}, renderer)
     if json:

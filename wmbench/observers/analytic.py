@@ -15,6 +15,7 @@ class DeadReckoning:
 
     name = "dr"
     version = 1  # bump when the numbers could change
+    reads_measurements = False  # a closed loop need not sense for it
 
     def init(self, pose0: np.ndarray, ctx: ObserverContext) -> State:
         return {"pose": np.array(pose0, dtype=float), "dt": np.full(pose0.shape[0], ctx.dt)}

@@ -67,6 +67,7 @@ class GuardedObserver:
     def __init__(self, obs, name: str):
         self.obs = obs
         self.name = name
+        self.reads_measurements = bool(getattr(obs, "reads_measurements", True))
         self._steps = 0
         self._B = None
 

@@ -54,7 +54,7 @@ class Log:
     u_cmd = _RunMajor()  # (B, T, 2) clipped command applied to the plant
     u_odo = _RunMajor()  # (B, T, 2) odometry handed to the observer
     z = _RunMajor()  # (B, T, K, 2) range m, bearing rad (zeros where unobserved)
-    mask = _RunMajor()  # (B, T, K) bool
+    mask = _RunMajor()  # (B, T, K) bool; z and mask are None unless record_sensing
     est = _RunMajor()  # (B, T, 3) observer output e_k (closed loop), else None
 
     def __init__(self, steps: dict[str, np.ndarray | None], outage: np.ndarray):
@@ -64,13 +64,19 @@ class Log:
 
 def run_episodes(world: World, scenario, controller: str, timing: str,
                  observers: Sequence[Observer] | None = None,
-                 progress: Callable[[int], None] | None = None) -> tuple[Log, Path]:
+                 progress: Callable[[int], None] | None = None,
+                 record_sensing: bool = True) -> tuple[Log, Path]:
     """Run B episodes (expert if ``observers`` is None, else closed loop per observer).
 
     ``scenario`` (wmbench.scenario.Scenario) gives the path, the controller's parameters,
     dt, the actuator limits, the landmark map and the outage convention. With observers,
     the world is tiled: run ``j * B + b`` is observer j on world run b, so every observer
     sees the same noise (common random numbers).
+
+    ``record_sensing=False`` (a closed loop that keeps only its metrics): the log's ``z``
+    and ``mask`` are None, and only the runs of observers that read measurements
+    (``reads_measurements``, default True) are sensed; the others are handed zeros and an
+    all-False mask. Nothing else changes, bit for bit.
     """
     if timing not in TIMINGS:
         raise ValueError(f"unknown timing {timing!r}")
@@ -101,9 +107,24 @@ def run_episodes(world: World, scenario, controller: str, timing: str,
     target = np.empty((T, B, 3))
     u_cmd = np.empty((T, B, 2))
     u_odo = np.empty((T, B, 2))
-    z_log = np.empty((T, B, K, 2))
-    m_log = np.empty((T, B, K), dtype=bool)
+    record = record_sensing or observers is None
+    z_log = np.empty((T, B, K, 2)) if record else None
+    m_log = np.empty((T, B, K), dtype=bool) if record else None
     est = np.empty((T, B, 3)) if observers is not None else None
+    reads = [True] * n_obs if record else \
+        [bool(getattr(o, "reads_measurements", True)) for o in observers]
+    sel = None if all(reads) else np.concatenate(
+        [np.arange(sl.start, sl.stop) for sl, r in zip(slices, reads, strict=True) if r]
+        or [np.zeros(0, dtype=np.int64)])
+    if sel is not None:  # the sensed runs' rows, and where each sensing observer's lie
+        s_params = {k: v[sel] for k, v in params.items()}
+        s_active, s_outage, s_rows = active[sel], outage[sel], rows[sel]
+        at, n_at = {}, 0
+        for j, r in enumerate(reads):
+            if r:
+                at[j] = slice(n_at, n_at + B0)
+                n_at += B0
+        z_none, m_none = np.zeros((B0, K, 2)), np.zeros((B0, K), dtype=bool)
 
     for k in range(T):
         pose_seen = s if observers is None else est_prev
@@ -112,16 +133,25 @@ def run_episodes(world: World, scenario, controller: str, timing: str,
         uo = odometry(u, params, world.odo_noise[:, k][rows])
         s_next = unicycle_step(s, u[:, 0], u[:, 1], dt)
         s_meas = s if timing == "paper" else s_next
-        z, m = sense(s_meas, params, active, outage[:, k],
-                     world.meas_noise[:, k][rows], landmarks)
+        if sel is None:
+            z, m = sense(s_meas, params, active, outage[:, k],
+                         world.meas_noise[:, k][rows], landmarks)
+            zs = [(z[sl], m[sl]) for sl in slices]
+        else:
+            z, m = sense(s_meas[sel], s_params, s_active, s_outage[:, k],
+                         world.meas_noise[:, k][s_rows], landmarks)
+            zs = [(z[at[j]], m[at[j]]) if j in at else (z_none, m_none)
+                  for j in range(n_obs)]
         if observers is not None:
             for j, (o, sl) in enumerate(zip(observers, slices, strict=True)):
-                obs_states[j], e = o.step(obs_states[j], uo[sl], z[sl], m[sl])
+                obs_states[j], e = o.step(obs_states[j], uo[sl], *zs[j])
                 est[k, sl] = e
             est_prev = est[k]
         states[k + 1] = s_next
         target[k] = s_meas
-        u_cmd[k], u_odo[k], z_log[k], m_log[k] = u, uo, z, m
+        u_cmd[k], u_odo[k] = u, uo
+        if record:
+            z_log[k], m_log[k] = z, m
         s = s_next
         if progress is not None:
             progress(k)

@@ -100,14 +100,17 @@ def _sweep_axes(data: StudyData) -> dict[str, list[tuple[str, float]]]:
 STEPS: list[Callable[[StudyData, Section], None]] = []  # filled below
 
 
-def build(store, study, designs: list[str] | None = None, seeds: int | None = None) -> Report:
+def build(store, study, designs: list[str] | None = None, seeds: int | None = None,
+          threads: int = 1) -> Report:
     """The report of ``study`` at ``designs`` (default: all of the study's); ``seeds``
-    overrides the paper design's evaluation seeds. Reads artifacts only."""
+    overrides the paper design's evaluation seeds; ``threads`` read the proxy
+    leaderboard's scores (the same numbers with any count). Reads artifacts only."""
     rep = Report()
     results: dict[str, list[ClaimResult]] = {}
     for name in designs or list(study.designs):
         ctx = StudyContext(study, study.design(name), seeds if name == "paper" else None)
-        datas = [StudyData(store, ctx, ts) for ts in ctx.design.training_seeds]
+        datas = [StudyData(store, ctx, ts, threads=threads)
+                 for ts in ctx.design.training_seeds]
         sec = Section(ctx.design, ctx.n_seeds)
         for step in STEPS:
             step(datas[0], sec)

@@ -31,6 +31,7 @@ class StudyData:
     store: Store
     ctx: StudyContext
     tseed: int = 0
+    threads: int = 1  # for the proxy leaderboard's reads
     used: dict[str, list[str]] = field(default_factory=dict)  # table id -> artifact keys
     _ranks: dict = field(default_factory=dict, repr=False)  # tag -> StoredRank
 
@@ -172,7 +173,7 @@ class StudyData:
                            ProxyOptions(px.seed_bootstrap, px.splits, px.criterion,
                                         px.baseline), st.boot_seed, px.split_seed)
         try:
-            run = proxies_from_store(self.store, req)
+            run = proxies_from_store(self.store, req, threads=self.threads)
         except MissingInputs as e:
             raise WmbenchError(f"report: {e}; run `{self._hint()}` (or `{e.commands[0]}`) "
                                "first") from None

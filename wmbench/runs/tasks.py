@@ -465,7 +465,7 @@ class ClosedLoopTask:
         world = _world(self.runs, "closedloop", False)
         observers = [_make(o, p) for o, p in zip(self.observers, self.params, strict=True)]
         log, path = run_episodes(world, sc, ep.controller, ep.timing, observers,
-                                 progress=lambda k: tick())
+                                 progress=lambda k: tick(), record_sensing=False)
         metrics, ct = closedloop_metrics(path, log.target, log.est, log.u_cmd, log.outage,
                                          sc.cross_track, sc.dt)
         n_out = len(self.observers) * len(self.runs)

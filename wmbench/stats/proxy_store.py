@@ -96,11 +96,13 @@ def default_metrics() -> list[Metric]:
     return [get_metric(n) for n in DEFAULT_SCORES]
 
 
-def proxies_from_store(store, request: ProxyRequest, compute_missing=None) -> ProxyRun:
+def proxies_from_store(store, request: ProxyRequest, compute_missing=None,
+                       threads: int = 1) -> ProxyRun:
     """The leaderboard of ``request`` over the store's artifacts (nothing is written).
 
     Missing input units: ``compute_missing(units)`` makes them, else MissingInputs (with
-    the commands that make them), exactly as ``rank``.
+    the commands that make them), exactly as ``rank``. ``threads``: the scores' SQL runs
+    on that many threads (one DuckDB thread each, so the same rows whatever the count).
     """
     from wmbench.runs.plan import plan
 
@@ -117,15 +119,21 @@ def proxies_from_store(store, request: ProxyRequest, compute_missing=None) -> Pr
         compute_missing(units)
     observers = [s.name for s in r.specs]
     conditions = [c.name for c in r.conditions]
-    con = duckdb.connect(config={"threads": THREADS})
+    import threading
+
+    from wmbench.threads import map_threads
+
+    local = threading.local()  # a DuckDB connection per thread
 
     def seed_scores(m: Metric) -> SeedScores:
+        con = getattr(local, "con", None)
+        if con is None:
+            con = local.con = duckdb.connect(config={"threads": THREADS})
         files = [str(store.ref(n.unit.kind, n.unit.key).path) for n in needs[m.name]]
         t = run_sql(m.sql_file, m.sql_params(files, observers, conditions), con)
         return seed_arrays(m, t, len(observers), len(conditions), len(r.seeds))
 
-    scores = [seed_scores(m) for m in r.metrics]
-    target = seed_scores(r.target)
+    *scores, target = map_threads(seed_scores, [*r.metrics, r.target], threads)
     res = evaluate_proxies(scores, target, observers, conditions, r.options,
                            rng=np.random.default_rng([r.boot_seed, 2]),
                            split_rng=np.random.default_rng(r.split_seed))
