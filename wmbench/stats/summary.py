@@ -10,7 +10,6 @@ import numpy as np
 import pyarrow as pa
 
 from wmbench.errors import WmbenchError
-from wmbench.stats.sqlfiles import run_sql
 
 CLOSEDLOOP_METRICS = ("ct_rmse_m", "ct_max_m", "diverged_frac", "recovery_s", "effort_rad2_s2",
                       "pos_rmse_m", "head_rmse_rad")
@@ -34,6 +33,8 @@ def summarize(files: Sequence[str], observers: Sequence[str], conditions: Sequen
               metrics: Sequence[str]) -> pa.Table:
     """Long table (observer, condition, metric, n, mean, sd, ci95) over the given files;
     ci95 is the Student-t 95% half-width of the mean over seeds."""
+    from wmbench.stats.sqlfiles import run_sql  # DuckDB: imported when a summary is read
+
     return run_sql("summary", {"files": list(files), "observers": list(observers),
                                "conditions": list(conditions), "metrics": list(metrics),
                                "t975": list(t975())})

@@ -138,12 +138,29 @@ def _git_commit() -> str | None:
         return None
 
 
+@lru_cache(maxsize=1)
+def _duckdb_version() -> str:
+    """From the installed package's metadata: a writer that does not query need not
+    import DuckDB (about 40 ms of a small command's imports)."""
+    import sys
+
+    if "duckdb" in sys.modules:
+        return sys.modules["duckdb"].__version__
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("duckdb")
+    except PackageNotFoundError:
+        import duckdb
+
+        return duckdb.__version__
+
+
 def _library_versions() -> dict[str, str]:
-    import duckdb
     import numpy
 
     versions = {"numpy": numpy.__version__, "pyarrow": pa.__version__,
-                "duckdb": duckdb.__version__}
+                "duckdb": _duckdb_version()}
     import sys
 
     if "torch" in sys.modules:
