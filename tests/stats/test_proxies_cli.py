@@ -83,6 +83,9 @@ def test_rich_table_and_reproducible_numbers(store):
     assert "proxy leaderboard" in r.stdout and "held-out selection" in r.stdout
     a, b = proxies_json(store), proxies_json(store)
     assert a == b  # every resample and split comes from the two seeds
+    r = wm(store, "--jobs", "2", "proxies", *SCOPE, *METRICS, *FAST, "--json")
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout) == a  # the scores read on two threads: the same numbers
     c = proxies_json(store, "--split-seed", "1", "--boot-seed", "2")
     assert c["options"]["split_seed"] == 1 and c["options"]["boot_seed"] == 2
     for x, y in zip(a["leaderboard"], c["leaderboard"], strict=True):

@@ -332,8 +332,9 @@ def get_executor():
     return make_executor(GLOBAL.jobs, scheduler)
 
 
-def render_processes() -> int:
-    """Processes a report draws its figures on: ``--jobs N`` (0 = every core), else one."""
+def jobs_count() -> int:
+    """Workers of a command that is not a planned run (a report's figure processes and
+    query threads, the proxies' query threads): ``--jobs N`` (0 = every core), else one."""
     jobs = GLOBAL.jobs
     if jobs is None:
         return 1

@@ -27,6 +27,7 @@ from wmbench.cli.common import (
     get_budget,
     get_executor,
     get_store,
+    jobs_count,
     stderr,
     stdout,
 )
@@ -312,7 +313,8 @@ def proxies(metric: MetricOpt = None,
                 budget_bytes=get_budget(), store_hint=api.store_hint(store))
 
     try:
-        run = proxies_from_store(store, req, compute_missing if compute else None)
+        run = proxies_from_store(store, req, compute_missing if compute else None,
+                                 threads=jobs_count())
     except MissingInputs as e:
         args = {"observers": observers, "conditions": conditions, "seeds": seeds,
                 "conditions_file": conditions_file, "scenario": scenario, "steps": steps,

@@ -16,7 +16,7 @@ from wmbench.cli.common import (
     get_budget,
     get_executor,
     get_store,
-    render_processes,
+    jobs_count,
     stderr,
     stdout,
 )
@@ -118,7 +118,7 @@ def report(study: Annotated[Path | None, typer.Option(
 
     study = study_file(study)
     store = get_store()
-    with Renderer(render_processes()) as renderer:
+    with Renderer(jobs_count()) as renderer:
         if not (out / "figures" / FIGURE_CACHE).is_file():  # nothing drawn there yet:
             renderer.start()  # its workers start while we read
         if is_generalization(study):
@@ -132,7 +132,7 @@ def report(study: Annotated[Path | None, typer.Option(
             for d in designs:
                 st.design(d)
             n = seed_count(seeds) if seeds is not None else None
-            rep = build(store, st, designs, n, threads=render_processes())
+            rep = build(store, st, designs, n, threads=jobs_count())
         paths = write_report(rep, out, {"study": str(study), "store": str(store.root),
                                         "git": _git_commit(), "created": now()}, renderer)
     if json:
