@@ -43,27 +43,25 @@ _METADATA = {"png": {"Software": None}, "pdf": {"CreationDate": None, "Producer"
              "svg": {"Date": None}}
 
 
-def styled(fn: Callable) -> Callable:
-    """Run ``fn`` (a figure builder) inside ``rc_context(STYLE)``. The figure remembers
-    what built it (``figure_key``)."""
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        with matplotlib.rc_context(STYLE):
-            fig = fn(*args, **kwargs)
-        fig._wmbench_built = (fn.__module__, fn.__name__, args, kwargs)
-        return fig
-    return wrapper
-
-
 def recorded(fn: Callable) -> Callable:
-    """Mark ``fn`` (a figure builder drawn under the caller's style) so that its figures
-    remember what built them (``figure_key``), as ``styled`` does."""
+    """Mark ``fn`` (a figure builder) so that its figures remember what built them: its
+    module, name and arguments (``figure_key``)."""
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         fig = fn(*args, **kwargs)
         fig._wmbench_built = (fn.__module__, fn.__name__, args, kwargs)
         return fig
     return wrapper
+
+
+def styled(fn: Callable) -> Callable:
+    """Run ``fn`` (a figure builder) inside ``rc_context(STYLE)``; its figures are
+    ``recorded``."""
+    @functools.wraps(fn)
+    def in_style(*args, **kwargs):
+        with matplotlib.rc_context(STYLE):
+            return fn(*args, **kwargs)
+    return recorded(in_style)
 
 
 # ------------------------------------------------------------------------------ cache
