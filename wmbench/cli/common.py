@@ -9,7 +9,7 @@ import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -44,9 +44,22 @@ class GlobalOpts:
     # the store this command opened (get_store) and whether it existed then
     store_root: Path | None = None
     store_existed: bool = True
+    # executors this command made (get_executor): closed when it ends (cli_command), so
+    # no pool or Dask client is left for the garbage collector to close at a random time
+    executors: list = field(default_factory=list)
 
     def reset(self) -> None:
         self.store_root, self.store_existed = None, True
+
+    def close_executors(self) -> None:
+        made, self.executors = self.executors, []
+        for ex in made:
+            close = getattr(ex, "close", None)
+            if close is not None:
+                try:
+                    close()
+                except Exception:  # noqa: BLE001 - the command's own result comes first
+                    pass
 
 
 GLOBAL = GlobalOpts()
@@ -235,6 +248,8 @@ def cli_command(fn: Callable) -> Callable:
             if e.exit_code in (0, 1):
                 store_footer(quiet, machine)
             raise
+        finally:
+            GLOBAL.close_executors()
         store_footer(quiet, machine)
         return out
 
@@ -329,7 +344,9 @@ def get_executor():
     from wmbench.runs.execute import make_executor
 
     scheduler = GLOBAL.scheduler or os.environ.get("WMBENCH_SCHEDULER") or None
-    return make_executor(GLOBAL.jobs, scheduler)
+    ex = make_executor(GLOBAL.jobs, scheduler)
+    GLOBAL.executors.append(ex)
+    return ex
 
 
 def jobs_count() -> int:

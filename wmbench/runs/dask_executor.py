@@ -31,6 +31,7 @@ import os
 import uuid
 import weakref
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from wmbench.errors import WmbenchError
@@ -142,6 +143,26 @@ def _nbytes(obj: Any, depth: int = 0) -> int:
     return 0
 
 
+@contextmanager
+def _no_gc():
+    """Start or stop a Client with the garbage collector held off. distributed's Clients
+    share one loop runner whose start and stop hold a lock, and a Client left for the
+    collector (one whose connection failed, say) closes itself from a finalizer: run by a
+    collection inside another Client's start, that close waits for the lock the start
+    holds, forever (seen in tests/runs/test_executors.py). So collect first, at a point
+    that holds no lock, and let no collection run inside."""
+    import gc
+
+    gc.collect()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 class DaskExecutor:
     """Tasks on a running Dask cluster; the interface of ``wmbench.runs.execute``."""
 
@@ -173,7 +194,8 @@ class DaskExecutor:
         for lg in quiet:
             lg.setLevel(logging.CRITICAL)
         try:
-            client = Client(self.address, timeout=self.timeout, set_as_default=False)
+            with _no_gc():
+                client = Client(self.address, timeout=self.timeout, set_as_default=False)
         except Exception as e:  # OSError (refused, timed out), ValueError, TimeoutError
             raise WmbenchError(f"cannot reach the Dask scheduler at {self.address} within "
                                f"{self.timeout:g} s ({_one_line(e)}); start one with `dask "
@@ -221,7 +243,8 @@ class DaskExecutor:
 
     def close(self) -> None:
         if self._finalizer is not None:
-            self._finalizer()
+            with _no_gc():
+                self._finalizer()
         self._client = self._finalizer = None
 
     @property
