@@ -54,16 +54,42 @@ def _group_key(j: Job) -> tuple:
             e.train.heading_weight, e.train.dtype)
 
 
+# Wall time of one (minibatch x step) of a stack of M models, a + b M microseconds on one
+# torch thread, by cell and dtype: fitted to `train_stack` timings of the paper zoo's
+# stacks (float64: GRU 4 and 5 models 450 / 519 us; SSM 1, 2, 4, 6 and 8 models 94 to
+# 661 us) and to docs/performance.md "Training" (float32). A GRU stack pays for its
+# per-step loop once whatever M, an SSM stack almost only per model.
+STACK_COST_US = {("gru", "float64"): (174.0, 69.0), ("ssm", "float64"): (15.0, 81.0),
+                 ("gru", "float32"): (91.0, 43.0), ("ssm", "float32"): (5.0, 42.0)}
+
+
 def estimated_cost(group: Sequence[Job]) -> float:
-    """Relative wall time of a stack (from benchmarks/bench_train.py measurements)."""
+    """Estimated seconds of a stack (``STACK_COST_US``)."""
     e = group[0].entry
     batches = e.train.epochs * math.ceil(e.curriculum.n_train / e.train.batch)
-    per_model = 1.6 if e.arch.arch == "gru" else 1.0
-    return batches * e.data.steps * (1.0 + per_model * len(group))
+    a, b = STACK_COST_US.get((e.arch.arch, e.train.dtype), (100.0, 60.0))
+    return batches * e.data.steps * (a + b * len(group)) * 1e-6
+
+
+def makespan(groups: Sequence[Sequence[Job]], workers: int) -> float:
+    """Estimated wall time of ``groups`` handed out in order, each to the first free one
+    of ``workers`` (what the executors do with training tasks)."""
+    import heapq
+
+    free = [0.0] * max(1, workers)
+    for g in groups:
+        heapq.heapreplace(free, free[0] + estimated_cost(g))
+    return max(free)
 
 
 def make_groups(jobs: Sequence[Job], workers: int = 1, max_stack: int = 16) -> list[list[Job]]:
-    """Stacks of jobs that can share a forward, largest first; split so workers stay busy."""
+    """Stacks of jobs that can share a forward, largest first; split so workers stay busy.
+
+    First one stack per shareable group (at most ``max_stack`` models), halved while there
+    are fewer stacks than workers; then, while it shortens the estimated ``makespan`` on
+    ``workers``, the one split (the last k models of a stack into a stack of their own)
+    that shortens it most. Which stack a model trains in never changes its weights.
+    """
     groups: dict[tuple, list[Job]] = {}
     for j in jobs:
         groups.setdefault(_group_key(j), []).append(j)
@@ -77,7 +103,24 @@ def make_groups(jobs: Sequence[Job], workers: int = 1, max_stack: int = 16) -> l
         out.remove(big)
         half = (len(big) + 1) // 2
         out += [big[:half], big[half:]]
-    return sorted(out, key=estimated_cost, reverse=True)
+
+    def order(gs):
+        return sorted(gs, key=estimated_cost, reverse=True)
+
+    out = order(out)
+    if workers > 1:
+        best = makespan(out, workers)
+        for _ in range(len(jobs)):
+            tries = [order([*out[:i], g[:-k], g[-k:], *out[i + 1:]])
+                     for i, g in enumerate(out) for k in range(1, len(g) // 2 + 1)]
+            scored = [(makespan(t, workers), n, t) for n, t in enumerate(tries)]
+            if not scored:
+                break
+            span, _, split = min(scored, key=lambda x: (x[0], x[1]))
+            if span >= best * (1 - 1e-3):
+                break
+            best, out = span, split
+    return out
 
 
 # ---------------------------------------------------------------------------- training
