@@ -226,6 +226,7 @@ class Store:
         # passed (kind, key, both signatures), read once, appended to (see verify()).
         self._journal_read = False
         self._journal_new: list[str] = []
+        self._journal_atexit = False  # flush_journal registered to run at exit
         self._refs: dict[tuple[str, str], ArtifactRef] = {}
 
     # -- addressing -------------------------------------------------------------
@@ -332,7 +333,7 @@ class Store:
         known.update(self._verified)
         self._verified = known
         if len(lines) > 2 * len(known) + 1000:  # mostly superseded lines: write it anew
-            body = "".join(" ".join([k, key, *(str(v) for f in sig for v in f)]) + "\n"
+            body = "".join(_journal_line(k, key, sig) + "\n"
                            for (k, key), sig in known.items())
             tmp = self.root / (JOURNAL + _temp_suffix())
             try:
@@ -345,11 +346,12 @@ class Store:
                     pass
 
     def _journal_add(self, kind: str, key: str, sig: tuple) -> None:
-        if not self._journal_new:
+        if not self._journal_atexit:
             import atexit
 
             atexit.register(self.flush_journal)
-        self._journal_new.append(" ".join([kind, key, *(str(v) for f in sig for v in f)]))
+            self._journal_atexit = True
+        self._journal_new.append(_journal_line(kind, key, sig))
         if len(self._journal_new) >= JOURNAL_FLUSH:
             self.flush_journal()
 
@@ -790,6 +792,11 @@ def _pid_alive(pid: int) -> bool:
     except OSError:  # EPERM: it exists, owned by someone else
         return True
     return True
+
+
+def _journal_line(kind: str, key: str, sig: tuple) -> str:
+    """``kind key`` and the 8 integers of both file signatures, space-separated."""
+    return " ".join([kind, key, *(str(v) for f in sig for v in f)])
 
 
 def _signature(r: ArtifactRef) -> tuple | None:
