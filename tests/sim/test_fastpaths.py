@@ -17,8 +17,14 @@ def test_wrap_is_np_mod_bit_for_bit():
     rng = np.random.default_rng(0)
     special = np.array([0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 2 * np.pi,
                         -2 * np.pi, 1e-300, -1e-300, 5e-324, -5e-324, np.nan])
+    # arrays inside (-pi, pi) take wrap's short path: also at its edges (a + pi near 1e-12
+    # and near 2 pi), where a result could round to -pi or pi
+    edge = -np.pi + np.array([1e-12, 2e-12, 1e-11, 1e-13, 5e-13, 1.0])
+    top = np.array([np.nextafter(np.pi, 0), np.nextafter(np.nextafter(np.pi, 0), 0), 3.0])
     for a in (rng.uniform(-4, 4, 10_000), rng.normal(0, 1e6, 10_000), special,
-              np.nextafter(np.pi, 0) * np.arange(-5, 6), rng.uniform(-4, 4, (7, 3, 2))):
+              np.nextafter(np.pi, 0) * np.arange(-5, 6), rng.uniform(-4, 4, (7, 3, 2)),
+              rng.uniform(-3, 3, 10_000), edge, edge[:3], top, np.concatenate([edge, top]),
+              rng.uniform(-3, 3, (4, 5))):
         got, want = wrap(a), plain_wrap(a)
         assert got.shape == want.shape and got.dtype == want.dtype
         assert got.tobytes() == want.tobytes()

@@ -75,33 +75,39 @@ class EKF:
         Closed-form 2 x 2 innovation inverse; only the runs that observe a landmark are
         updated with it. Runs are sorted by how many landmarks they observe (most first)
         and pass j updates every run with at least j + 1 observations by its j-th
-        observed landmark: the runs of pass j are a prefix of that order, so each pass
-        works on views, and every run sees exactly its own landmarks in its own order.
+        observed landmark: the runs of pass j are a prefix of that order, and the
+        observations (landmark, measurement) are laid out pass by pass once per step, so
+        each pass works on views. Every run sees exactly its own landmarks in its own order.
         Inside, the batch axis is last (pose X (3, B'), covariance M (3, 3, B')), so
         P H^T, the gain and the covariance update are one operation per quantity; each
         entry keeps its operation order, so the numbers do not depend on the batch.
         """
         count = np.count_nonzero(mask, axis=1)
-        if not count.any():
+        n_max = int(count.max(initial=0))
+        if not n_max:
             return {**state, "pose": state["pose"].copy(), "P": state["P"].copy()}
         order = np.argsort(-count, kind="stable")  # runs, most observations first
-        n_pass = np.bincount(count, minlength=mask.shape[1] + 1)[::-1].cumsum()[::-1]
-        # every observation (run, landmark) in run-major, landmark order, and where the
-        # observations of each run (in sorted order) begin in that list
+        n_pass = np.bincount(count, minlength=n_max + 1)[::-1].cumsum()[::-1]
+        # every observation (run, landmark) in run-major, landmark order; then laid out
+        # pass by pass: pass j holds the j-th observation of the runs order[:n_pass[j+1]]
         obs = np.flatnonzero(mask)
-        lm_obs = state["landmarks"].reshape(-1, 2)[obs]
-        z_obs = z.reshape(-1, 2)[obs]
         first = (np.cumsum(count) - count)[order]
-        R0, R1 = state["R"][order, 0], state["R"][order, 1]
+        start = np.concatenate([[0], np.cumsum(n_pass[1:])])  # where pass j begins
+        j_of = np.repeat(np.arange(n_max), n_pass[1:])  # the pass of each laid-out entry
+        pick = obs[first[np.arange(len(j_of)) - start[j_of]] + j_of]
+        L = np.empty((4, len(pick)))  # landmark x, y; range, bearing
+        L[:2] = state["landmarks"].reshape(-1, 2)[pick].T
+        L[2:] = z.reshape(-1, 2)[pick].T
+        R = state["R"][order].T.copy()  # (2, B): sig_r^2, sig_b^2
         X = state["pose"][order].T.copy()  # (3, B): x, y, theta
         M = state["P"][order].transpose(1, 2, 0).copy()  # (3, 3, B), exactly symmetric
-        for j in range(int(count.max())):
+        lx, ly, zr, zb = L
+        for j in range(n_max):
             n = int(n_pass[j + 1])  # runs with more than j observations
             x = X[:, :n]
             P = M[:, :, :n]
-            e = first[:n] + j  # each run's j-th observation
-            lmj, zj = lm_obs[e], z_obs[e]
-            dx, dy = lmj[:, 0] - x[0], lmj[:, 1] - x[1]
+            sl = slice(start[j], start[j] + n)
+            dx, dy = lx[sl] - x[0], ly[sl] - x[1]
             q = np.maximum(dx * dx + dy * dy, 1e-12)
             r = np.sqrt(q)
             ndx = -dx
@@ -109,14 +115,14 @@ class EKF:
             h10, h11 = dy / q, ndx / q  # bearing row of H (-1 on theta)
             C = P[0] * h00 + P[1] * h01  # (3, n) P H^T, first column (P[a] is row a)
             D = P[0] * h10 + P[1] * h11 - P[2]  # second column
-            s00 = h00 * C[0] + h01 * C[1] + R0[:n]
+            s00 = h00 * C[0] + h01 * C[1] + R[0, :n]
             s01 = h00 * D[0] + h01 * D[1]
-            s11 = h10 * D[0] + h11 * D[1] - D[2] + R1[:n]
+            s11 = h10 * D[0] + h11 * D[1] - D[2] + R[1, :n]
             det = s00 * s11 - s01 * s01
             i00, i01, i11 = s11 / det, -s01 / det, s00 / det
             K0, K1 = C * i00 + D * i01, C * i01 + D * i11  # (3, n) gain columns
-            e0 = zj[:, 0] - r
-            e1 = wrap(zj[:, 1] - (np.arctan2(dy, dx) - x[2]))
+            e0 = zr[sl] - r
+            e1 = wrap(zb[sl] - (np.arctan2(dy, dx) - x[2]))
             x += K0 * e0 + K1 * e1
             x[2] = wrap(x[2])
             # P - K (P H^T)^T: entry (a, b) is p_ab - (k_a0 c_b + k_a1 d_b); the lower

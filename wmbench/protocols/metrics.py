@@ -14,7 +14,8 @@ DIVERGENCE_CT = 1.0  # m
 
 def estimate_errors(est: np.ndarray, target: np.ndarray) -> dict[str, np.ndarray]:
     """Position and heading RMSE over steps. est, target (B, T, 3) -> each (B,)."""
-    pos = np.linalg.norm(est[..., :2] - target[..., :2], axis=-1)
+    dx, dy = est[..., 0] - target[..., 0], est[..., 1] - target[..., 1]
+    pos = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm(..., axis=-1), bit for bit
     head = wrap(est[..., 2] - target[..., 2])
     return {"pos_rmse_m": np.sqrt((pos**2).mean(-1)),
             "head_rmse_rad": np.sqrt((head**2).mean(-1))}

@@ -19,6 +19,7 @@ Two conventions per controller, chosen by keyword (``make_controller(...,
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -37,8 +38,17 @@ TIMINGS = ("speed", "path")
 def steer(pose: np.ndarray, goal: np.ndarray, v: np.ndarray,
           lookahead: float = LOOKAHEAD) -> np.ndarray:
     """Pure-pursuit steering toward goal (B, 2) from pose (B, 3) at speed v (B,): u (B, 2)."""
-    alpha = wrap(np.arctan2(goal[:, 1] - pose[:, 1], goal[:, 0] - pose[:, 0]) - pose[:, 2])
-    return np.stack([v, v * 2.0 * np.sin(alpha) / lookahead], axis=-1)
+    return _steer_xy(pose, goal[:, 0], goal[:, 1], v, lookahead)
+
+
+def _steer_xy(pose: np.ndarray, gx: np.ndarray, gy: np.ndarray, v: np.ndarray,
+              lookahead: float) -> np.ndarray:
+    """``steer`` toward the goal (gx, gy), each (B,)."""
+    alpha = wrap(np.arctan2(gy - pose[:, 1], gx - pose[:, 0]) - pose[:, 2])
+    u = np.empty((len(alpha), 2))
+    u[:, 0] = v
+    np.divide(v * 2.0 * np.sin(alpha), lookahead, out=u[:, 1])
+    return u
 
 
 def _check(name: str, value, allowed: tuple[str, ...]) -> None:
@@ -72,26 +82,36 @@ class PurePursuit:
     def init(self, batch: int) -> dict[str, np.ndarray]:
         return {"idx": np.zeros(batch, dtype=np.int64)}
 
+    @functools.cached_property
+    def _flat(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The path's x and y, run b's sample j at b N + j, and each run's b N."""
+        xy = self.path.xy
+        return (np.ascontiguousarray(xy[..., 0]).ravel(),
+                np.ascontiguousarray(xy[..., 1]).ravel(), np.arange(len(xy)) * self.path.n)
+
     def act(self, state, pose, k):
         idx = state["idx"].copy()
         n = self.path.n
-        xy = self.path.xy.reshape(-1, 2)  # run b's sample j is row b n + j
-        base = np.arange(idx.shape[0]) * n
+        px, py, base = self._flat
+        stop = self.end == "stop"
         # Advance while the indexed point is closer than Ld; at most one lap per step. Only
         # the runs that advanced are tested again (the others' index and pose are fixed).
-        todo = np.arange(idx.shape[0])
+        todo = None  # every run, on the first test
         for _ in range(n):
-            d = xy[base[todo] + idx[todo]] - pose[todo, :2]
-            near = np.hypot(d[:, 0], d[:, 1]) < self.lookahead
-            if self.end == "wrap":
-                todo = todo[near]
-                idx[todo] = (idx[todo] + 1) % n
+            if todo is None:
+                i, f, x, y = idx, base + idx, pose[:, 0], pose[:, 1]
             else:
-                todo = todo[near & (idx[todo] < n - 1)]
-                idx[todo] += 1
+                i = idx[todo]
+                f, x, y = base[todo] + i, pose[todo, 0], pose[todo, 1]
+            near = np.hypot(px[f] - x, py[f] - y) < self.lookahead
+            if stop:
+                near &= i < n - 1
+            todo = np.flatnonzero(near) if todo is None else todo[near]
+            idx[todo] = idx[todo] + 1 if stop else (idx[todo] + 1) % n
             if not todo.size:
                 break
-        return {"idx": idx}, steer(pose, xy[base + idx], self.v_cmd, self.lookahead)
+        f = base + idx
+        return {"idx": idx}, _steer_xy(pose, px[f], py[f], self.v_cmd, self.lookahead)
 
     def target_point(self, state, k) -> np.ndarray:
         """(B, 2) the goal point the last ``act`` steered toward (the progress sample)."""

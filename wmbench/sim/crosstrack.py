@@ -171,6 +171,7 @@ def _vertex_distance(path: np.ndarray, q: np.ndarray, chunk: int) -> np.ndarray:
     the brute-force expression, so the minimum is the brute force's, bit for bit.
     """
     out = np.empty(len(q))
+    qx, qy = q[:, 0].copy(), q[:, 1].copy()  # contiguous coordinates
     # a grid pays when there are many points per sample; few points: all samples each
     n_cells = min(_GRID_CELLS, len(q) // _POINTS_PER_CELL)
     grid = _SampleGrid(path, n_cells, chunk) if n_cells >= _GRID_MIN_CELLS else None
@@ -179,25 +180,29 @@ def _vertex_distance(path: np.ndarray, q: np.ndarray, chunk: int) -> np.ndarray:
     step = max(1, chunk // len(path))
     for s in range(0, len(rest), step):  # against every sample
         r = rest[s : s + step]
-        out[r] = _nearest(q[r], path[None, :, 0], path[None, :, 1])
+        out[r] = _nearest(qx[r], qy[r], path[:, :1], path[:, 1:])
     inside = np.flatnonzero(cell >= 0)
     if inside.size:
         cap = grid.cap[cell[inside]]
-        for c in np.unique(grid.cap):  # points whose cells have up to c candidates, together
-            rows = inside[cap == c]
+        for c in np.flatnonzero(np.bincount(grid.cap)):  # points whose cells have up to c
+            rows = inside[cap == c]                      # candidates, together
             step = max(1, chunk // int(c))
             for s in range(0, len(rows), step):
                 r = rows[s : s + step]
-                j = grid.table[cell[r], :c]
-                out[r] = _nearest(q[r], grid.x[j], grid.y[j])
+                rc = cell[r]
+                out[r] = _nearest(qx[r], qy[r], np.take(grid.x[:c], rc, axis=1),
+                                  np.take(grid.y[:c], rc, axis=1))
     return out
 
 
-def _nearest(q: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Distance (P,) from q (P, 2) to the nearest of the samples (x, y), each (P or 1, M)
-    (inf: padding)."""
-    wx, wy = q[:, :1] - x, q[:, 1:] - y
-    return np.sqrt((wx * wx + wy * wy).min(axis=1))  # the brute-force expression
+def _nearest(qx: np.ndarray, qy: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Distance (P,) from points (qx, qy), each (P,), to the nearest of the samples (x, y),
+    each (M, P or 1) (inf: padding). Candidates along the first axis, so the minimum runs
+    over whole rows; the squares are taken in place."""
+    wx, wy = qx - x, qy - y
+    np.multiply(wx, wx, out=wx)
+    np.multiply(wy, wy, out=wy)
+    return np.sqrt((np.add(wx, wy, out=wx)).min(axis=0))  # the brute-force expression
 
 
 _GRID_CELLS = 4096  # at most
@@ -224,30 +229,35 @@ class _SampleGrid:
         self.h = h = max(float(np.sqrt((hi - lo).prod() / n_cells)), 1e-12)
         self.lo = lo
         self.nx, self.ny = (np.ceil((hi - lo) / h).astype(np.int64) + 1).tolist()
-        ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny), indexing="ij")
-        centre = lo + (np.stack([ix.ravel(), iy.ravel()], axis=1) + 0.5) * h
+        # cell (ix, iy) has centre lo + ((ix, iy) + 0.5) h; per axis, the sample's offset
+        # from the cell, least and greatest over the cell, squared: (nx, N) and (ny, N)
         tol = 1e-9 * (1.0 + float(np.abs(np.concatenate([lo, hi])).max()))
-        ok = np.empty((len(centre), N), dtype=bool)
-        step = max(1, chunk // N)
-        for c0 in range(0, len(centre), step):  # (cell, sample) pairs, chunk at a time
-            # per axis, the sample's offset from the cell: least and greatest over the cell
-            ax = np.abs(centre[c0 : c0 + step, None, 0] - path[None, :, 0])
-            ay = np.abs(centre[c0 : c0 + step, None, 1] - path[None, :, 1])
-            near2 = np.maximum(ax - h / 2, 0.0) ** 2 + np.maximum(ay - h / 2, 0.0) ** 2
-            far2 = (ax + h / 2) ** 2 + (ay + h / 2) ** 2
+        near, far = [], []
+        for a, m in enumerate((self.nx, self.ny)):
+            off = np.abs(lo[a] + (np.arange(m)[:, None] + 0.5) * h - path[None, :, a])
+            near.append(np.maximum(off - h / 2, 0.0) ** 2)
+            far.append((off + h / 2) ** 2)
+        ok = np.empty((self.nx, self.ny, N), dtype=bool)
+        step = max(1, chunk // (self.ny * N))
+        for x0 in range(0, self.nx, step):  # (cell, sample) pairs, chunk at a time
+            sl = slice(x0, x0 + step)
+            near2 = near[0][sl, None] + near[1][None]
+            far2 = far[0][sl, None] + far[1][None]
             # sample s can be nearest to some point of the cell only if its least distance
             # is at most the least greatest distance of any sample
-            bound = np.sqrt(far2.min(axis=1)) + tol
-            ok[c0 : c0 + step] = np.sqrt(near2) <= bound[:, None]
+            bound = np.sqrt(far2.min(axis=2)) + tol
+            ok[sl] = np.sqrt(near2) <= bound[..., None]
+        ok = ok.reshape(self.nx * self.ny, N)  # flat cell ix * ny + iy
         count = ok.sum(axis=1)
         width = int(count.max())
         cells, samples = np.nonzero(ok)  # cell-major, samples in order
         slot = np.arange(len(cells)) - np.repeat(np.cumsum(count) - count, count)
-        self.table = np.full((len(centre), width), N)
+        self.table = np.full((len(ok), width), N)
         self.table[cells, slot] = samples
         self.cap = np.minimum(1 << np.ceil(np.log2(count)).astype(np.int64), width)
-        self.x = np.append(path[:, 0], np.inf)  # + the padding sample
-        self.y = np.append(path[:, 1], np.inf)
+        # the candidates' coordinates (slot, cell) (padding: an infinitely far sample)
+        self.x = np.append(path[:, 0], np.inf)[self.table.T]
+        self.y = np.append(path[:, 1], np.inf)[self.table.T]
 
     def cell_of(self, q: np.ndarray) -> np.ndarray:
         """(P,) flat cell index of each point, -1 outside the grid."""

@@ -14,12 +14,17 @@ def wrap(a: np.ndarray) -> np.ndarray:
     """Wrap angles to (-pi, pi]: mod(a + pi, 2 pi) - pi, with -pi mapped to pi.
 
     The mod is done as numpy does it for floats (C fmod, then + 2 pi where negative),
-    in place on one temporary: the same bits as ``np.mod``, in half the time.
+    in place on one temporary: the same bits as ``np.mod``, in half the time. When every
+    a + pi already lies in [1e-12, 2 pi) the mod is the identity and no result can round
+    to -pi, so only the subtraction is done (the same bits again).
     """
     x = np.add(a, np.pi)
     if x.ndim == 0:  # a scalar: the plain expression (a 0-d array out, as always)
         out = np.mod(x, _TWO_PI) - np.pi
         return np.where(out == -np.pi, np.pi, out)
+    if x.size and 1e-12 <= x.min() and x.max() < _TWO_PI:  # NaN fails the test
+        x -= np.pi
+        return x
     np.fmod(x, _TWO_PI, out=x)
     x[x < 0] += _TWO_PI
     x -= np.pi
