@@ -76,7 +76,7 @@ def test_evaluating_outside_the_training_scenario_is_labelled(trained_copy, tiny
     # the printed tables never cut the suffix, however narrow the terminal
     from wmbench.cli.common import stdout
 
-    monkeypatch.setattr(stdout, "width", 60)
+    monkeypatch.setattr(stdout.real(), "width", 60)  # the rich Console behind the CLI
     for cmd in ("replay", "closedloop", "rollout"):
         r = wm(store.root, cmd, *args[:-1], *(["--H", "10"] if cmd == "rollout" else []))
         assert r.exit_code == 0, r.output

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -124,6 +125,82 @@ for _mod in (eval_cmds, rollout_cmds, store_cmds, train_cmds, errorshape_cmds, r
     _mod.register(app)
 
 
+# the root options that take a value, skipped when looking for the command's name
+_VALUED = ("--store", "--jobs", "-j", "--scheduler", "--max-memory")
+
+
+def _command_named(argv: list[str]) -> str | None:
+    """The (sub)command the command line names, or None where the whole tree is needed:
+    no command, root help or version, or an option this does not know."""
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in _VALUED:
+            i += 2
+        elif a == "--debug" or (a.startswith("--") and a.split("=", 1)[0] in _VALUED):
+            i += 1
+        elif a.startswith("-"):
+            return None
+        else:
+            return a
+    return None
+
+
+def _narrowed(argv: list[str]) -> typer.Typer:
+    """``app`` holding only the command (or group) the command line names: typer builds
+    the click command of every command it holds, about 30 ms for the whole tree, on every
+    run. Help, completion and an unknown name get the whole tree (and its messages)."""
+    import copy
+
+    from typer.main import get_command_name
+
+    name = _command_named(argv)
+    if name is None or any(k.endswith("_COMPLETE") for k in os.environ):
+        return app
+    cmds = [c for c in app.registered_commands
+            if (c.name or get_command_name(c.callback.__name__)) == name]
+    groups = [g for g in app.registered_groups if g.name == name]
+    if not cmds and not groups:
+        return app
+    one = copy.copy(app)
+    one.registered_commands, one.registered_groups = cmds, groups
+    return one
+
+
 def main() -> None:
     """The ``wmbench`` entry point."""
-    app(prog_name="wmbench")
+    try:
+        _narrowed(sys.argv[1:])(prog_name="wmbench")
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    _leave(code)
+
+
+def _leave(code) -> None:
+    """Exit with ``code`` (a SystemExit code) without tearing the interpreter down.
+
+    Freeing every module (numpy, pyarrow, typer, ...) takes about 30 ms that the system
+    does anyway, so the exit handlers run (the store's journal, temporary directories,
+    logging), the standard streams are flushed, and the process ends (os._exit). Only
+    where nothing else can be lost: no profiler or tracer (coverage) is attached and every
+    other thread is a daemon; otherwise the ordinary exit."""
+    import atexit
+    import threading
+
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # a message: what sys.exit(message) does
+        sys.stderr.write(f"{code}\n")
+        code = 1
+    main_thread = threading.main_thread()
+    if (sys.getprofile() is not None or sys.gettrace() is not None
+            or any(t is not main_thread and not t.daemon for t in threading.enumerate())):
+        sys.exit(code)
+    atexit._run_exitfuncs()  # what the interpreter would run at exit, in the same order
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more to say
+            pass
+    os._exit(code)

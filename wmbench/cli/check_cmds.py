@@ -5,8 +5,6 @@ from __future__ import annotations
 from typing import Annotated
 
 import typer
-from rich.markup import escape
-from rich.table import Table
 
 from wmbench.cli.common import (
     Csv,
@@ -15,6 +13,7 @@ from wmbench.cli.common import (
     complete_observers,
     emit_json,
     emit_records_csv,
+    escape,
     get_store,
     one_output,
     stdout,
@@ -28,6 +27,8 @@ def check(observers: Annotated[str, typer.Argument(
         json: Json = False, csv: Csv = False) -> None:
     """Run the conformance checks on observers (shapes, finiteness, no mutation, determinism,
     batch invariance, forks). Exit code 1 when a check fails."""
+    from rich.table import Table
+
     from wmbench.observers import registry
     from wmbench.runs.tasks import _params
     from wmbench.runs.units import CheckpointUnit

@@ -11,18 +11,21 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import typer
-from rich.console import Console
-from rich.markup import escape
-from rich.table import Table
 
 from wmbench.errors import WmbenchError
 from wmbench.progress import Reporter
 
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.table import Table
+
 
 def _console(stderr: bool = False) -> Console:
+    from rich.console import Console
+
     # Pipes and CI logs get a wide fixed width instead of rich's 80-column fallback.
     c = Console(stderr=stderr)
     if not c.is_terminal and "COLUMNS" not in os.environ:
@@ -30,8 +33,36 @@ def _console(stderr: bool = False) -> Console:
     return c
 
 
-stdout = _console()
-stderr = _console(stderr=True)
+class _LazyConsole:
+    """A rich Console made on first use: importing rich costs about 20 ms, and a quiet
+    command prints nothing. Reads and writes of attributes go to the console; ``real()``
+    is the console itself, for rich APIs that take one (a live progress display)."""
+
+    def __init__(self, stderr: bool):
+        object.__setattr__(self, "_stderr", stderr)
+        object.__setattr__(self, "_made", None)
+
+    def real(self) -> Console:
+        if self._made is None:
+            object.__setattr__(self, "_made", _console(self._stderr))
+        return self._made
+
+    def __getattr__(self, name: str):
+        return getattr(self.real(), name)
+
+    def __setattr__(self, name: str, value) -> None:
+        setattr(self.real(), name, value)
+
+
+stdout: Console = _LazyConsole(stderr=False)  # type: ignore[assignment]
+stderr: Console = _LazyConsole(stderr=True)  # type: ignore[assignment]
+
+
+def escape(text: str) -> str:
+    """rich.markup.escape, imported when first needed."""
+    from rich.markup import escape as _escape
+
+    return _escape(text)
 
 
 @dataclass
@@ -315,7 +346,7 @@ class RichReporter(Reporter):
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
         with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn(
-                "{task.completed}/{task.total}"), TimeElapsedColumn(), console=stderr,
+                "{task.completed}/{task.total}"), TimeElapsedColumn(), console=stderr.real(),
                 transient=True, redirect_stdout=False, redirect_stderr=False) as bar:
             task = bar.add_task(escape(description), total=total)
             yield lambda n=1: bar.advance(task, n)
@@ -440,6 +471,8 @@ STYLE = {"cached": "green", "computed": "cyan", "missing": "yellow", "stale": "y
 
 def status_table(rows: list[tuple[Any, str, str]], title: str = "artifacts") -> Table:
     """rows: (unit, status, reason)."""
+    from rich.table import Table
+
     t = Table(title=escape(title), title_justify="left", show_edge=False)
     for c in ("kind", "unit", "key", "status"):
         t.add_column(c)

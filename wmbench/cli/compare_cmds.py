@@ -5,8 +5,6 @@ from __future__ import annotations
 from typing import Annotated
 
 import typer
-from rich.markup import escape
-from rich.table import Table
 
 from wmbench.cli.common import (
     Conditions,
@@ -24,6 +22,7 @@ from wmbench.cli.common import (
     complete_metrics,
     emit_json,
     emit_records_csv,
+    escape,
     fmt,
     get_budget,
     get_executor,
@@ -80,6 +79,8 @@ def compare(
     among --observers, per condition (`compare replay_pos rollout_pos_H20_kinf`; the numbers
     of `rank --compare`). Lower is better for every score. See docs/statistics.md.
     """
+    from rich.table import Table
+
     from wmbench import api
     from wmbench.cli.rank_cmds import _make_commands
     from wmbench.config import load_conditions

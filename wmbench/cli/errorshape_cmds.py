@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from wmbench.cli.common import (
     Csv,
@@ -42,6 +41,8 @@ def errorshape(
     json: Json = False, csv: Csv = False, quiet: Quiet = False,
 ) -> None:
     """Shadow-plant tracking error of synthetic estimation-error sequences."""
+    from rich.table import Table
+
     from wmbench import api
     from wmbench.runs.tasks import ErrorShapeSettings
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 from typing import Annotated
 
 import typer
-from rich.markup import escape
-from rich.table import Table
 
 from wmbench.cli.common import (
     Conditions,
@@ -26,6 +24,7 @@ from wmbench.cli.common import (
     cli_command,
     emit_json,
     emit_records_csv,
+    escape,
     eval_options,
     fmt,
     one_output,
@@ -61,6 +60,8 @@ def configs_json(conditions_file, ep) -> dict:
 
 def render_summary(res, cols, title: str, as_json: bool, as_csv: bool = False,
                    full: bool = False, configs: dict | None = None) -> None:
+    from rich.table import Table
+
     table = res.summary.to_pylist() if res.summary is not None else []
     if as_json:
         out = {"artifacts": statuses_json(res), "summary": table}
@@ -99,6 +100,8 @@ def render_summary(res, cols, title: str, as_json: bool, as_csv: bool = False,
 
 def _compact(cell, cols, observers, conditions, title: str) -> None:
     """One row per observer: each metric's mean over the conditions (of its seed means)."""
+    from rich.table import Table
+
     t = Table(title=escape(f"{title}: mean over {len(conditions)} conditions"),
               title_justify="left")
     t.add_column("observer", min_width=max(map(len, observers), default=0), overflow="fold")

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import sys
 from dataclasses import asdict
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich import box
-from rich.table import Table
 
 from wmbench.cli.common import (
     Conditions,
@@ -32,6 +30,9 @@ from wmbench.cli.common import (
     stdout,
 )
 from wmbench.cli.rank_cmds import Controller, _make_commands
+
+if TYPE_CHECKING:
+    from rich.table import Table
 
 MetricOpt = Annotated[list[str] | None, typer.Option(
     "--metric", "-m", help="Offline score(s) to compare; repeat or comma-separate (default: "
@@ -59,6 +60,9 @@ def _digits(stat: str) -> int:
 
 
 def _leaderboard(res, title: str) -> Table:
+    from rich import box
+    from rich.table import Table
+
     opts = res.options
     t = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
               pad_edge=False)
@@ -86,6 +90,9 @@ def _leaderboard(res, title: str) -> Table:
 
 
 def _heldout_table(res) -> Table:
+    from rich import box
+    from rich.table import Table
+
     s = res.heldout.summary()
     t = Table(title=f"held-out selection: best {s.criterion} on {s.select_size} random "
               f"conditions, scored on the other {s.eval_size} ({s.n_splits} splits)",

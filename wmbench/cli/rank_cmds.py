@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import shlex
 import sys
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich import box
-from rich.table import Table
 
 from wmbench.cli.common import (
     GLOBAL,
@@ -38,6 +36,9 @@ from wmbench.cli.common import (
     stderr,
     stdout,
 )
+
+if TYPE_CHECKING:
+    from rich.table import Table
 
 Controller = Annotated[ControllerChoice | None, typer.Option(
     "--controller", help="Controller of the episodes (closed loop and logged trajectories; "
@@ -105,6 +106,9 @@ def _cell(row: dict, col: str, digits: int, seed_boot: bool) -> str:
 
 def _summary_table(rows: list[dict], title: str, opts, cols=STAT_COLS,
                    with_compare: bool = True) -> Table:
+    from rich import box
+    from rich.table import Table
+
     t = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
               pad_edge=False)
     t.add_column("metric", no_wrap=True)
@@ -139,6 +143,8 @@ def _summary_tables(rows: list[dict], title: str, opts) -> list[Table]:
 
 
 def _per_condition_table(rows: list[dict], names: list[str], conditions: list[str]) -> Table:
+    from rich.table import Table
+
     t = Table(title="per condition: chosen observer, closed-loop oracle, regret",
               title_justify="left")
     t.add_column("condition")
@@ -184,6 +190,8 @@ def _latex(rows: list[dict], title: str, opts) -> str:
 
 
 def _list_metrics(as_json: bool, as_csv: bool = False) -> None:
+    from rich.table import Table
+
     from wmbench.stats.catalog import list_metrics
 
     ms = list_metrics()

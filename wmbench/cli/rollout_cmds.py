@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.markup import escape
-from rich.table import Table
 
 from wmbench.cli.common import (
     Conditions,
@@ -27,6 +25,7 @@ from wmbench.cli.common import (
     cli_command,
     emit_json,
     emit_records_csv,
+    escape,
     eval_options,
     fmt,
     one_output,
@@ -38,6 +37,9 @@ from wmbench.cli.common import (
     statuses_json,
     stdout,
 )
+
+if TYPE_CHECKING:
+    from rich.table import Table
 
 Controller = Annotated[ControllerChoice | None, typer.Option(
     "--controller", help="Controller of the logged trajectories (default: the scenario's; "
@@ -61,6 +63,8 @@ CSV_COLS = ("observer", "condition", "mode", "H", "k", "seeds", "n_forks", "pos_
 
 def _pivot_table(rows, title: str) -> Table:
     """Observers x (H, k): pos@H averaged over the conditions (the compact default)."""
+    from rich.table import Table
+
     cells = list(dict.fromkeys((r["H"], r["k"]) for r in rows))
     observers = list(dict.fromkeys(r["observer"] for r in rows))
     vals: dict[tuple, list[float]] = {}
@@ -78,6 +82,8 @@ def _pivot_table(rows, title: str) -> Table:
 
 
 def _summary_table(rows, title: str) -> Table:
+    from rich.table import Table
+
     t = Table(title=escape(title), title_justify="left")
     # never cut an observer name (a ~SCENARIO suffix tells where a model was trained)
     t.add_column("observer", min_width=max((len(r["observer"]) for r in rows), default=0),

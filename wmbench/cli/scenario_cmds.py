@@ -6,8 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.markup import escape
-from rich.table import Table
 
 from wmbench.cli.common import (
     Csv,
@@ -16,6 +14,7 @@ from wmbench.cli.common import (
     complete_scenarios,
     emit_json,
     emit_records_csv,
+    escape,
     one_output,
     stderr,
     stdout,
@@ -29,6 +28,8 @@ def scenarios(name: Annotated[str | None, typer.Argument(
         json: Json = False, csv: Csv = False) -> None:
     """List the scenarios (world, path, controller, conventions) with a one-line description
     and the file each is read from (./configs/scenarios overrides the package's)."""
+    from rich.table import Table
+
     from wmbench.scenario import DEFAULT, load_scenario, scenario_dirs, scenario_names
 
     one_output(json=json, csv=csv)

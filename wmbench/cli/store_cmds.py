@@ -6,11 +6,9 @@ import functools
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.table import Table
-from rich.text import Text
 
 from wmbench import jsonsafe
 from wmbench.cli.common import (
@@ -30,6 +28,9 @@ from wmbench.cli.common import (
     stdout,
 )
 from wmbench.errors import WmbenchError
+
+if TYPE_CHECKING:
+    from rich.table import Table
 
 artifacts_app = typer.Typer(help="List, inspect, verify and remove stored artifacts.",
                             no_args_is_help=True)
@@ -64,6 +65,8 @@ def plain_errors(fn: Callable) -> Callable:
         except WmbenchError as e:
             if GLOBAL.debug:
                 raise
+            from rich.text import Text
+
             stderr.print(Text.assemble(("error:", "bold red"), " ", str(e)), highlight=False,
                          soft_wrap=True)
             raise typer.Exit(2) from None
@@ -86,10 +89,14 @@ def _kinds(v: str | None) -> list[str]:
 
 def say(msg: str) -> None:
     """One line on stdout, literally (no markup, no wrapping)."""
+    from rich.text import Text
+
     stdout.print(Text(msg), highlight=False, soft_wrap=True)
 
 
 def warn_problem(p) -> None:
+    from rich.text import Text
+
     stderr.print(Text(p.warning()), highlight=False, soft_wrap=True)
 
 
@@ -117,6 +124,9 @@ def list_artifacts(kind: Kinds = None, key: Keys = None, observer: ObserverNames
                    csv: Csv = False) -> None:
     """Every valid artifact in the store, oldest first (damaged ones: one warning each);
     the filters select as `artifacts rm` does."""
+    from rich.table import Table
+    from rich.text import Text
+
     from wmbench.cleanup import select
 
     one_output(json=json, csv=csv)
@@ -153,6 +163,9 @@ def show_artifact(key: Annotated[str, typer.Argument(help="Artifact key (a uniqu
                       "--csv", help="The artifact's whole table as CSV on stdout.")] = False,
                   ) -> None:
     """Manifest and first rows of one artifact (verified first)."""
+    from rich.table import Table
+    from rich.text import Text
+
     one_output(json=json, csv=csv)
     store = get_store()
     kind, full = store.find(key)
@@ -203,6 +216,9 @@ def verify_artifacts(
     Exit code 1 when something is damaged (and --repair was not given). Also removes
     temp files left by killed writes (as `artifacts gc --temp`).
     """
+    from rich.table import Table
+    from rich.text import Text
+
     one_output(json=json, csv=csv)
     store = get_store()
     removed = store.clean_temp()
@@ -250,6 +266,9 @@ def verify_artifacts(
 
 
 def _removal_table(doomed, title: str) -> Table:
+    from rich.table import Table
+    from rich.text import Text
+
     t = Table(title=Text(title), title_justify="left")
     for c in ("kind", "key", "what", "MB", "why"):
         t.add_column(c, justify="right" if c == "MB" else "left")
@@ -464,6 +483,9 @@ def register(app: typer.Typer) -> None:
             sys.stdout.flush()
             pacsv.write_csv(_csv_table(res), sys.stdout.buffer)
             return
+        from rich.table import Table
+        from rich.text import Text
+
         t = Table(show_edge=False)
         for c in res.column_names:
             t.add_column(Text(c))

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.markup import escape
-from rich.table import Table
 
 from wmbench.cli.common import (
     GLOBAL,
@@ -24,6 +22,7 @@ from wmbench.cli.common import (
     complete_model_names,
     emit_json,
     emit_records_csv,
+    escape,
     fmt,
     get_executor,
     get_store,
@@ -33,6 +32,9 @@ from wmbench.cli.common import (
     stdout,
 )
 from wmbench.errors import WmbenchError
+
+if TYPE_CHECKING:
+    from rich.table import Table
 
 ModelsFile = Annotated[Path | None, typer.Option(
     "--models-file", help="A models TOML of your own (default: $WMBENCH_MODELS, else "
@@ -82,6 +84,8 @@ def model_rows(store, units, statuses) -> list[dict]:
 
 
 def _table(rows: list[dict], title: str) -> Table:
+    from rich.table import Table
+
     t = Table(title=escape(title), title_justify="left")
     for c, j in (("model", "left"), ("curriculum", "left"), ("seed", "right"), ("key", "left"),
                  ("status", "left"), ("best epoch", "right"), ("init val", "right"),
@@ -162,6 +166,8 @@ def models(
 ) -> None:
     """List the model zoo, its groups, and which checkpoints the store holds (trained in the
     scenario)."""
+    from rich.table import Table
+
     from wmbench import api
     from wmbench.learned.zoo import load_zoo, models_config
     from wmbench.runs.plan import plan

@@ -272,14 +272,19 @@ def resolve(spec: str | list[str], scenario: Any = None) -> list[ObserverSpec]:
     """'core,ekf' -> specs (groups expanded, duplicates dropped, order kept).
 
     ``scenario``: the scenario the observers will run in (learned names pick the model
-    trained there unless they say ~SCENARIO)."""
-    _discover()
+    trained there unless they say ~SCENARIO). A name registered here (dr, ekf) is that
+    observer, never a plug-in's group, so a list of such names needs no plug-in loaded."""
     items = spec if isinstance(spec, list) else _split(spec)
     items = [s.strip() for s in items if s.strip()]
     if not items:
         raise WmbenchError("no observers given")
     out: dict[str, ObserverSpec] = {}
-    gs = groups()
+    if all(i in _SPECS and i not in _GROUPS for i in items):
+        for i in items:
+            out.setdefault(i, _SPECS[i])
+        return list(out.values())
+    _discover()
+    gs = {g: m for g, m in groups().items() if g in _GROUPS or g not in _SPECS}
     for item in items:
         for name in _expand(item, 0, gs):
             found = resolve_one(name, scenario)
