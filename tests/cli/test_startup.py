@@ -64,9 +64,11 @@ def test_the_command_named_on_the_command_line(argv, name):
     assert _command_named(argv) == name
 
 
-def test_only_the_named_command_is_built():
+def test_only_the_named_command_is_built(monkeypatch):
     one = _narrowed(["--store", "x", "closedloop", "--help"])
     assert [c.callback.__name__ for c in one.registered_commands] == ["closedloop"]
     assert not one.registered_groups and len(app.registered_commands) > 1  # app unchanged
     assert [g.name for g in _narrowed(["artifacts", "ls"]).registered_groups] == ["artifacts"]
     assert _narrowed(["closedlop"]) is app and _narrowed(["--help"]) is app
+    monkeypatch.setenv("_WMBENCH_COMPLETE", "complete_bash")  # shell completion: every name
+    assert _narrowed(["closedloop"]) is app

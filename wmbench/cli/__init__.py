@@ -155,7 +155,7 @@ def _narrowed(argv: list[str]) -> typer.Typer:
     from typer.main import get_command_name
 
     name = _command_named(argv)
-    if name is None or any(k.endswith("_COMPLETE") for k in os.environ):
+    if name is None or "_WMBENCH_COMPLETE" in os.environ:  # typer's completion request
         return app
     cmds = [c for c in app.registered_commands
             if (c.name or get_command_name(c.callback.__name__)) == name]
