@@ -105,6 +105,20 @@ def test_resample_generators_are_documented_numpy_calls():
     assert np.array_equal(cnt[7, 2], np.bincount(idx[7, 2], minlength=10))
 
 
+# each statistic's range, written out here (the table's own bounds are what is tested)
+RANGES = {"rho": (-1, 1), "rho_cond_median": (-1, 1), "rho_cond_min": (-1, 1),
+          "pairwise_acc": (0, 1), "top1_acc": (0, 1), "regret_mean": (0, np.inf),
+          "regret_median": (0, np.inf), "regret_max": (0, np.inf), "regret_cvar": (0, np.inf)}
+
+
+def basic(t, vals, stat=None, n_conditions=None):
+    """The basic bootstrap interval [2t - q97.5, 2t - q2.5], clipped to the range."""
+    q_lo, q_hi = np.percentile(vals, [2.5, 97.5])
+    lo, hi = 2 * t - q_hi, 2 * t - q_lo
+    a, b = (0, n_conditions) if stat == "top1_failures" else RANGES.get(stat, (-np.inf, np.inf))
+    return float(np.clip(lo, a, b)), float(np.clip(hi, a, b))
+
+
 def test_seed_bootstrap_matches_numpy(tmp_path):
     """Every statistic's seed-bootstrap interval, recomputed in numpy from the same counts."""
     rng = np.random.default_rng(8)
@@ -122,19 +136,24 @@ def test_seed_bootstrap_matches_numpy(tmp_path):
 
     xs, bs, ys = rescore(x), rescore(b), rescore(y)
     reps = [ref_stats(xs[i], ys[i]) for i in range(N)]
-    for stat in STATISTICS:
-        vals = [rp[stat] for rp in reps if rp[stat] is not None]
-        lo, hi = np.percentile(vals, [2.5, 97.5])
-        assert close(s[f"{stat}_lo"], float(lo)), (stat, s[f"{stat}_lo"], lo)
-        assert close(s[f"{stat}_hi"], float(hi)), (stat, s[f"{stat}_hi"], hi)
-    diff = [ref_stats(xs[i], ys[i])["regret_mean"] - ref_stats(bs[i], ys[i])["regret_mean"]
-            for i in range(N)]
-    lo, hi = np.percentile(diff, [2.5, 97.5])
-    assert close(s["diff_regret_mean_seed_lo"], float(lo))
-    assert close(s["diff_regret_mean_seed_hi"], float(hi))
     # the point estimates are the data's, untouched by the resamples
     want = ref_stats(x.mean(-1), y.mean(-1))
     assert all(close(s[k], want[k]) for k in STATISTICS)
+    clipped = 0
+    for stat in STATISTICS:
+        vals = [rp[stat] for rp in reps if rp[stat] is not None]
+        lo, hi = basic(want[stat], vals, stat, C)
+        assert close(s[f"{stat}_lo"], lo), (stat, s[f"{stat}_lo"], lo)
+        assert close(s[f"{stat}_hi"], hi), (stat, s[f"{stat}_hi"], hi)
+        raw = basic(want[stat], vals)
+        clipped += raw != (lo, hi)
+    assert clipped  # some interval reached past its statistic's range and was clipped
+    d0 = want["regret_mean"] - ref_stats(b.mean(-1), y.mean(-1))["regret_mean"]
+    diff = [ref_stats(xs[i], ys[i])["regret_mean"] - ref_stats(bs[i], ys[i])["regret_mean"]
+            for i in range(N)]
+    lo, hi = basic(d0, diff)  # a difference is not clipped
+    assert close(s["diff_regret_mean_seed_lo"], lo)
+    assert close(s["diff_regret_mean_seed_hi"], hi)
 
 
 def test_seed_bootstrap_keeps_the_pairing_of_metric_and_target(tmp_path):
@@ -169,15 +188,17 @@ def test_seed_bootstrap_of_rollout_scores_uses_fork_weights(tmp_path):
     w = cnt[:, None] * forks[None]  # (N, n_obs, C, S)
     xs = np.sqrt((w * mse[None, ..., -1]).sum(-1) / w.sum(-1))
     ys = np.einsum("ncs,ocs->noc", cnt, y) / S
-    lo, hi = np.percentile([ref_stats(xs[i], ys[i])["rho"] for i in range(N)], [2.5, 97.5])
-    assert close(s["rho_lo"], float(lo)) and close(s["rho_hi"], float(hi))
     x0 = np.sqrt((forks * mse[..., -1]).sum(-1) / forks.sum(-1))
-    assert close(s["rho"], ref_stats(x0, y.mean(-1))["rho"])
+    rho = ref_stats(x0, y.mean(-1))["rho"]
+    assert close(s["rho"], rho)
+    lo, hi = basic(rho, [ref_stats(xs[i], ys[i])["rho"] for i in range(N)], "rho")
+    assert close(s["rho_lo"], lo) and close(s["rho_hi"], hi)
     # the paper's score: each seed's RMSE at H, averaged over (resampled) seeds
     m = ScoreInput(get_metric("rollout_pos_H2_kinf"), m.files)
     r = compute_rank([m], t, obs, conds, S, RankOptions(seed_bootstrap=N, boot_seed=2))
     s = r.summary.to_pylist()[0]
     xs = np.einsum("ncs,ocs->noc", cnt, np.sqrt(mse[..., -1])) / S
-    lo, hi = np.percentile([ref_stats(xs[i], ys[i])["rho"] for i in range(N)], [2.5, 97.5])
-    assert close(s["rho_lo"], float(lo)) and close(s["rho_hi"], float(hi))
-    assert close(s["rho"], ref_stats(np.sqrt(mse[..., -1]).mean(-1), y.mean(-1))["rho"])
+    rho = ref_stats(np.sqrt(mse[..., -1]).mean(-1), y.mean(-1))["rho"]
+    assert close(s["rho"], rho)
+    lo, hi = basic(rho, [ref_stats(xs[i], ys[i])["rho"] for i in range(N)], "rho")
+    assert close(s["rho_lo"], lo) and close(s["rho_hi"], hi)

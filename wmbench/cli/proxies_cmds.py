@@ -30,6 +30,7 @@ from wmbench.cli.common import (
     stdout,
 )
 from wmbench.cli.rank_cmds import Controller
+from wmbench.stats.intervals import INTERVAL_LABEL
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -255,8 +256,8 @@ def proxies(metric: MetricOpt = None,
                 "(default: replay_pos when it is among the scores; 'none': no "
                 "differences).")] = None,
             seed_bootstrap: Annotated[int, typer.Option(
-                "--seed-bootstrap", help="Seed resamples for the 95% intervals (per "
-                "condition, with replacement; 0 = none).")] = 1000,
+                "--seed-bootstrap", help="Seed resamples for the intervals (each statistic's "
+                f"{INTERVAL_LABEL}; per condition, with replacement; 0 = none).")] = 1000,
             boot_seed: Annotated[int, typer.Option(
                 "--boot-seed", help="Seed of the seed bootstrap (rank's draws: "
                 "default_rng([boot_seed, 2])).")] = 0,
@@ -275,9 +276,9 @@ def proxies(metric: MetricOpt = None,
                 "--latex", help="A LaTeX (booktabs) table on stdout.")] = False,
             quiet: Quiet = False) -> None:
     """Which offline score should I trust? Every score against a closed-loop target:
-    Spearman rho, pairwise accuracy, top-1 failures, mean and CVaR regret with
-    seed-bootstrap intervals, and held-out selection over random condition halves
-    (see docs/statistics.md, "Proxy leaderboard")."""
+    Spearman rho, pairwise accuracy, top-1 failures, mean and CVaR regret with basic
+    bootstrap confidence intervals over evaluation seeds, and held-out selection over
+    random condition halves (see docs/statistics.md, "Proxy leaderboard")."""
     from wmbench import api
     from wmbench.errors import WmbenchError
     from wmbench.runs.plan import MissingInputs
@@ -308,7 +309,7 @@ def proxies(metric: MetricOpt = None,
         return _csv(res)
     if latex:
         sys.stdout.write(_latex(res, f"Offline scores against {res.target} ({what}); "
-                                     f"sorted by {sort}; 95% seed-bootstrap intervals "
+                                     f"sorted by {sort}; {INTERVAL_LABEL} "
                                      f"({seed_bootstrap} resamples)."))
         return
     stdout.print(_leaderboard(res, f"proxy leaderboard: offline scores vs {res.target} "
@@ -316,7 +317,7 @@ def proxies(metric: MetricOpt = None,
     foot = (f"lower is better for every score; regret in {req.target.unit}; CVaR: mean regret "
             f"of the {res.cvar_k} worst of {len(res.conditions)} conditions")
     if seed_bootstrap:
-        foot += (f"; second line: 2.5-97.5% over {seed_bootstrap} seed resamples (per "
+        foot += (f"; second line: {INTERVAL_LABEL} ({seed_bootstrap} resamples, per "
                  "condition, with replacement; paired across scores)")
     if base:
         foot += (f"; Δ and P(better): paired over the same resamples, share of resamples "

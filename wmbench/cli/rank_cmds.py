@@ -33,6 +33,7 @@ from wmbench.cli.common import (
     stderr,
     stdout,
 )
+from wmbench.stats.intervals import INTERVAL_LABEL
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -197,8 +198,8 @@ def rank(metric: MetricOpt = None,
                                                 "resample (numpy default_rng).")] = 0,
          seed_bootstrap: Annotated[int, typer.Option(
              "--seed-bootstrap", help="N: resample the evaluation seeds N times (per "
-             "condition, with replacement) and give a 95% interval for every "
-             "statistic.")] = 0,
+             "condition, with replacement) and give every statistic its "
+             f"{INTERVAL_LABEL} (docs/statistics.md, 'Intervals').")] = 0,
          per_condition: Annotated[bool, typer.Option(
              "--per-condition", help="Also the per-condition detail (chosen observer, "
              "oracle, regret); with --csv, print that instead of the summary.")] = False,
@@ -277,8 +278,8 @@ def rank(metric: MetricOpt = None,
                  f"conditions ({opts.boot} resamples), sign-flip p ({opts.perm}, +1 "
                  "corrected, two-sided)")
     if opts.seed_bootstrap:
-        foot += (f"; second line: 2.5-97.5% over {opts.seed_bootstrap} seed resamples "
-                 "(per condition, with replacement)")
+        foot += (f"; second line: {INTERVAL_LABEL} ({opts.seed_bootstrap} resamples, "
+                 "per condition, with replacement)")
     stdout.print(foot + f"; rank/{key} ({'cached' if cached else 'written'})",
                  style="dim", highlight=False)
     if per_condition:

@@ -1,8 +1,9 @@
 """Figures of the proxy leaderboard (wmbench.stats.proxies). Each returns a Figure.
 
-``interval_plot``: every score's statistics on the data with their seed-bootstrap
-intervals, in the interval-estimate style of rliable (Agarwal et al., 2021: a bar over
-the 95% interval, a tick at the point estimate, one row per method), best score on top.
+``interval_plot``: every score's statistics on the data with their intervals
+(``intervals.INTERVAL_LABEL``), in the interval-estimate style of rliable (Agarwal et al.,
+2021: a bar over the interval, a tick at the point estimate, one row per method), best
+score on top.
 ``heldout_plot``: how often held-out selection chooses each score and what the chosen
 score gives on the evaluation halves. No pyplot state; the caller saves the Figure.
 """
@@ -17,6 +18,7 @@ from matplotlib.figure import Figure
 
 from wmbench.report.figures import recorded
 from wmbench.stats import statistics
+from wmbench.stats.intervals import INTERVAL_LABEL
 from wmbench.stats.proxies import ProxyResult
 
 FAMILY_COLORS = {"replay": "#4c72b0", "rollout": "#dd8452", "policy": "#55a868",
@@ -50,8 +52,8 @@ def _limits(lo: np.ndarray, hi: np.ndarray, point: np.ndarray, n_focus: int
 def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_mean"),
                   unit: str = "m", top: int | None = None, focus: float = 0.9) -> Figure:
     """One panel per statistic (default: pooled rho and mean regret), one row per score in
-    leaderboard order (best at the top); bar = 2.5-97.5% seed-bootstrap interval, tick =
-    the data's value. ``top``: only the best ``top`` scores. ``unit``: of the regrets.
+    leaderboard order (best at the top); bar = the statistic's interval
+    (``INTERVAL_LABEL``), tick = the data's value. ``top``: only the best ``top`` scores. ``unit``: of the regrets.
     ``focus``: the x range covers the best ``focus`` share of the rows; a row outside
     it is drawn to the edge and labelled with its value."""
     for s in stats:
@@ -98,7 +100,8 @@ def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_me
     boot = result.options.seed_bootstrap
     fig.suptitle(f"offline scores vs {result.target}: {len(result.conditions)} conditions x "
                  f"{len(result.observers)} observers x {result.n_seeds} seeds"
-                 + (f"; bars: 95% over {boot} seed resamples" if boot else ""), fontsize=9)
+                 + (f"; bars: {INTERVAL_LABEL} ({boot} resamples)" if boot else ""),
+                 fontsize=9)
     return fig
 
 

@@ -15,7 +15,7 @@ For each offline score (lower is better, like the target):
   accuracy, top-1 failures, mean / median / max / CVaR regret; wmbench.stats.agreement,
   the numpy twin of the rank SQL) on the data, and its seed-bootstrap interval: per
   condition the evaluation seeds are resampled with replacement, the same draws for
-  every score and the target (``rank.seed_resample_counts_from``; with
+  every score and the target (``intervals.seed_resample_counts_from``; with
   ``default_rng([boot_seed, 2])`` they are exactly ``wmbench rank --seed-bootstrap``'s);
 * its paired difference to a baseline score on the criterion, with the interval over the
   same resamples and the share of resamples in which it beats the baseline;
@@ -37,7 +37,7 @@ import numpy as np
 from wmbench.errors import WmbenchError
 from wmbench.stats import statistics as statistic_table
 from wmbench.stats.agreement import Agreement, agreement, better
-from wmbench.stats.rank import seed_resample_counts_from
+from wmbench.stats.intervals import basic_interval, seed_resample_counts_from
 
 AGGREGATIONS = ("mean", "rms")
 MAX_SPLITS = 100_000
@@ -313,7 +313,7 @@ class ProxyResult:
             nan = np.full(M, np.nan)
             return diff, nan, nan, nan
         d = self.replicates[:, :, i] - self.replicates[:, b:b + 1, i]
-        lo, hi = _quantiles(d)
+        lo, hi = basic_interval(diff, d)
         sign = 1.0 if better(stat) == "higher" else -1.0
         import warnings
 
@@ -350,15 +350,14 @@ def _f(v) -> float | None:
     return None if not np.isfinite(v) else v
 
 
-def _quantiles(a: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """2.5% and 97.5% quantiles (numpy's linear rule, DuckDB's quantile_cont), NaN left
-    out; NaN where nothing is left."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        lo, hi = np.nanpercentile(a, [2.5, 97.5], axis=axis)
-    return lo, hi
+def _basic(point: np.ndarray, reps: np.ndarray, stat_names: Sequence[str], n_conditions: int
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Basic bootstrap intervals (M, n_stat) of ``point`` (M, n_stat) from ``reps`` (R, M,
+    n_stat), each clipped to its statistic's range: seed_interval.sql's rule."""
+    b = [statistic_table.get(s).bounds(n_conditions) for s in stat_names]
+    lower = np.array([np.nan if lo is None else lo for lo, _ in b])
+    upper = np.array([np.nan if hi is None else hi for _, hi in b])
+    return basic_interval(point, reps, lower=lower, upper=upper)
 
 
 def _over_splits(v: np.ndarray) -> Estimate:
@@ -453,7 +452,7 @@ def evaluate_proxies(scores: Sequence[SeedScores], target: SeedScores,
         for r0 in range(0, R, step):
             reps[r0:r0 + step] = _stats(xr[r0:r0 + step], yr[r0:r0 + step],
                                         options.cvar_pct)[0]
-        lo, hi = _quantiles(reps)
+        lo, hi = _basic(point, reps, stat_names, C)
 
     held = None
     if options.splits:

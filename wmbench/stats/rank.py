@@ -35,10 +35,11 @@ import pyarrow.compute as pc
 from wmbench.errors import WmbenchError
 from wmbench.stats import statistics
 from wmbench.stats.catalog import Metric
+from wmbench.stats.intervals import seed_resample_counts_from
 from wmbench.stats.sqlfiles import run_sql, sql_text
 from wmbench.store.views import sql_arrow
 
-VERSION = 2  # 2: the per-replicate statistics are stored (rank_replicates)
+VERSION = 3  # 2: the per-replicate statistics are stored (rank_replicates); 3: basic intervals
 SQL_FILES = ("seed_values_run", "seed_values_rollout", "seed_weights", "scores", "pairs",
              "spearman", "pairwise", "selection", "rank_stats", "seed_interval", "bootstrap",
              "signflip", "per_condition")
@@ -108,17 +109,6 @@ def seed_resample_counts(n_conditions: int, n_seeds: int, n_reps: int,
     resampled with replacement: default_rng([boot_seed, 2]).integers(0, S, (n_reps, C, S))."""
     return seed_resample_counts_from(np.random.default_rng([boot_seed, 2]), n_conditions,
                                      n_seeds, n_reps)
-
-
-def seed_resample_counts_from(rng: np.random.Generator, n_conditions: int, n_seeds: int,
-                              n_reps: int) -> np.ndarray:
-    """The seed bootstrap's counts (n_reps, C, S) from a generator:
-    rng.integers(0, S, (n_reps, C, S)), counted per (rep, condition)."""
-    idx = rng.integers(0, n_seeds, size=(n_reps, n_conditions, n_seeds))
-    flat = (np.arange(n_reps * n_conditions)[:, None] * n_seeds
-            + idx.reshape(-1, n_seeds)).ravel()
-    return np.bincount(flat, minlength=n_reps * n_conditions * n_seeds).reshape(
-        n_reps, n_conditions, n_seeds)
 
 
 def _resample_tables(opts: RankOptions, n_conditions: int, n_seeds: int) -> dict[str, pa.Table]:

@@ -15,6 +15,7 @@ SQL_DIR = Path(__file__).parent / "sql"
 
 
 STATISTICS_SLOT = "{{statistics}}"  # where a file lists every ranking statistic
+BOUNDS_SLOT = "{{bounds}}"  # ... and their ranges (seed_interval.sql)
 
 
 @cache
@@ -28,13 +29,14 @@ def _file_text(name: str) -> str:
 def sql_text(name: str) -> str:
     """The SQL of ``wmbench/stats/sql/<name>.sql`` (or of a path ending in .sql: a plug-in's
     file), with ``{{statistics}}`` replaced by the columns of every ranking statistic
-    (``wmbench.stats.statistics.interval_columns``): what runs, and what the rank key's
-    fingerprint hashes."""
+    (``wmbench.stats.statistics.interval_columns``) and ``{{bounds}}`` by their ranges
+    (``bounds_rows``): what runs, and what the rank key's fingerprint hashes."""
     text = _file_text(name)
-    if STATISTICS_SLOT in text:
-        from wmbench.stats.statistics import interval_columns
+    if STATISTICS_SLOT in text or BOUNDS_SLOT in text:
+        from wmbench.stats.statistics import bounds_rows, interval_columns
 
         text = text.replace(STATISTICS_SLOT, interval_columns())
+        text = text.replace(BOUNDS_SLOT, bounds_rows())
     return text
 
 

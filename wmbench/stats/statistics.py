@@ -70,6 +70,10 @@ class Statistic:
     description: str
     leaderboard: bool = False
     sql: str | None = None
+    # the statistic's range, to which its interval is clipped (a basic interval can
+    # reach past it): a number, a column of rank_stats (``n_conditions``), or None
+    lower: float | str | None = None
+    upper: float | str | None = None
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
@@ -85,6 +89,13 @@ class Statistic:
     @property
     def is_count(self) -> bool:
         return self.digits == 0
+
+    def bounds(self, n_conditions: int) -> tuple[float | None, float | None]:
+        """(lower, upper) as numbers for C = ``n_conditions`` conditions (None: unbounded)."""
+        def num(b):
+            return float(n_conditions) if b == "n_conditions" else None if b is None else \
+                float(b)
+        return num(self.lower), num(self.upper)
 
     def fmt(self, v: float | None) -> str:
         """The value as tables show it ('-' for none)."""
@@ -103,29 +114,33 @@ def _p(name: str) -> Callable[[Parts], np.ndarray]:
 
 TABLE: dict[str, Statistic] = {s.name: s for s in [
     Statistic("rho", True, "ρ", "Spearman ρ (pooled)", 3, "rank", _p("rho"),
-              "pooled Spearman rho over every (observer, condition) pair", leaderboard=True),
+              "pooled Spearman rho over every (observer, condition) pair", leaderboard=True,
+              lower=-1.0, upper=1.0),
     Statistic("rho_cond_median", True, "ρ cond\nmedian", "median per-condition ρ", 3, "rank",
-              _p("rho_cond_median"), "median of the per-condition Spearman rho"),
+              _p("rho_cond_median"), "median of the per-condition Spearman rho", lower=-1.0,
+              upper=1.0),
     Statistic("rho_cond_min", True, "ρ cond\nmin", "min per-condition ρ", 3, "rank",
-              _p("rho_cond_min"), "minimum of the per-condition Spearman rho"),
+              _p("rho_cond_min"), "minimum of the per-condition Spearman rho", lower=-1.0,
+              upper=1.0),
     Statistic("pairwise_acc", True, "pairwise\nacc", "pairwise accuracy", 3, "rank",
               _p("pairwise_acc"), "share of within-condition observer pairs ordered as "
-              "closed loop orders them", leaderboard=True),
+              "closed loop orders them", leaderboard=True, lower=0.0, upper=1.0),
     Statistic("top1_failures", False, "top-1\nfail", "top-1 failures", 0, "top1",
               _p("top1_failures"), "conditions where the offline pick is not a closed-loop "
-              "best", leaderboard=True),
+              "best", leaderboard=True, lower=0.0, upper="n_conditions"),
     Statistic("top1_acc", True, "top-1\nacc", "top-1 accuracy", 3, "top1", _p("top1_acc"),
-              "share of conditions where the offline pick is a closed-loop best"),
+              "share of conditions where the offline pick is a closed-loop best", lower=0.0,
+              upper=1.0),
     Statistic("regret_mean", False, "regret\nmean", "mean regret", 4, "regret",
               _p("regret_mean"), "mean over conditions of the pick's closed-loop excess",
-              leaderboard=True),
+              leaderboard=True, lower=0.0),
     Statistic("regret_median", False, "regret\nmedian", "median regret", 4, "regret",
-              _p("regret_median"), "median over conditions of the selection regret"),
+              _p("regret_median"), "median over conditions of the selection regret", lower=0.0),
     Statistic("regret_max", False, "regret\nmax", "max regret", 4, "regret",
-              _p("regret_max"), "worst condition's selection regret"),
+              _p("regret_max"), "worst condition's selection regret", lower=0.0),
     Statistic("regret_cvar", False, "CVaR\nregret", "CVaR-20% regret", 4, "regret",
               _p("regret_cvar"), "mean regret of the worst 20% of conditions",
-              leaderboard=True),
+              leaderboard=True, lower=0.0),
 ]}
 BUILTIN = tuple(TABLE)  # the statistics rank_stats.sql computes, in display order
 
@@ -177,3 +192,22 @@ def interval_columns(indent: str = "           ") -> str:
         if cols:
             lines.append(", ".join(cols))
     return (",\n" + indent).join(lines)
+
+
+def _bound_sql(b: float | str | None) -> str:
+    if b is None:
+        return "NULL::DOUBLE"
+    if isinstance(b, str):
+        if not b.isidentifier():
+            raise ValueError(f"a statistic's bound must be a number or a column, got {b!r}")
+        return f"{b}::DOUBLE"
+    return f"{float(b)!r}"
+
+
+def bounds_rows(indent: str = "    ") -> str:
+    """seed_interval.sql's ``{{bounds}}``: one row (metric, statistic, lower, upper) per
+    metric and statistic, from rank_stats' rep 0 (a bound may be one of its columns)."""
+    rows = [f"SELECT metric, '{s.name}' AS statistic, {_bound_sql(s.lower)} AS lower, "
+            f"{_bound_sql(s.upper)} AS upper FROM rank_stats WHERE rep = 0"
+            for s in TABLE.values()]
+    return ("\n" + indent + "UNION ALL ").join(rows)
