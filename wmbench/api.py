@@ -267,6 +267,17 @@ def train(entries: Sequence, *, store=None, force: bool = False, dry_run: bool =
     return _result(st, t, run, pl)
 
 
+def train_histories(units: Sequence, *, store=None) -> dict[str, Any]:
+    """checkpoint key -> its ``TrainHistory`` (validation curve, best epoch, whether the
+    best is the last epoch) for every trained checkpoint unit of ``units``; untrained
+    ones are left out."""
+    from wmbench.runs.kinds.learned import read_history
+
+    st = open_store(store)
+    return {u.key: read_history(st, u) for u in units
+            if st.exists("checkpoint", u.key) and st.exists("train_history", u.key)}
+
+
 def query(sql: str, *, store=None) -> pa.Table:
     """Run SQL over the store's views (read-only) and return Arrow."""
     from wmbench.store.views import query as run_query

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -131,6 +132,33 @@ def test_dry_run_and_models_listing(trained_copy, tiny):
     assert rows["ssm_ekf"]["train_command"] == "wmbench train --model ssm_ekf"
     r = wm(store.root, "models")
     assert r.exit_code == 0 and "gru_ekf+lb" in r.stdout and "1 missing" in r.stdout
+
+
+def test_models_show_the_validation_curve_and_flag_a_best_last_epoch(trained_copy, tiny):
+    """Every trained checkpoint's validation curve and best epoch come from its stored
+    train_history; a model whose best epoch is its last is flagged (it may still be
+    improving)."""
+    from wmbench.runs.kinds.learned import TrainHistory
+
+    store, _, st = trained_copy
+    rows = {m["model"]: m for m in json.loads(wm(store.root, "models", "--json").stdout)
+            ["models"] if m["status"] == "trained"}
+    assert rows
+    for m in rows.values():
+        hist = store.read("train_history", m["key"]).to_pylist()
+        assert m["val_loss"] == [r["val_loss"] for r in sorted(hist, key=lambda r: r["epoch"])]
+        assert m["epochs"] == len(m["val_loss"]) - 1
+        assert m["best_epoch"] == 1 + int(np.argmin(m["val_loss"][1:]))
+        assert m["best_is_last"] == (m["best_epoch"] == m["epochs"])
+    out = wm(store.root, "models").stdout
+    flagged = [n for n, m in rows.items() if m["best_is_last"]]
+    for m in rows.values():
+        line = next(x for x in out.splitlines() if f" {m['key']} " in x)
+        assert (f"{m['best_epoch']}/{m['epochs']} ⚑" in line) == m["best_is_last"], line
+    assert ("best validation loss came at the last epoch" in out) == bool(flagged)
+    h = TrainHistory("m", 3, 3, (1.0, 0.5, 0.4, 0.3), (None, 1.0, 0.9, 0.8))
+    assert h.best_is_last and h.best_val_loss == 0.3
+    assert not TrainHistory("m", 3, 2, (1.0, 0.5, 0.3, 0.4), (None,) * 4).best_is_last
 
 
 def test_retrained_weights_change_downstream_keys(trained_copy, tiny):

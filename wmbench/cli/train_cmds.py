@@ -41,8 +41,10 @@ ModelsFile = Annotated[Path | None, typer.Option(
     "--models-file", help="A models TOML of your own (default: $WMBENCH_MODELS, else "
     "models.toml of $WMBENCH_CONFIGS, ./configs or the package's defaults).")]
 MODEL_CSV = ("model", "key", "status", "arch", "anchor", "curriculum", "seed", "best_epoch",
-             "init_val_loss", "best_val_loss", "wall_s", "weights_sha256", "train_dataset",
-             "val_dataset")
+             "epochs", "best_is_last", "init_val_loss", "best_val_loss", "wall_s",
+             "weights_sha256", "train_dataset", "val_dataset")
+LAST_NOTE = ("⚑: the best validation loss came at the last epoch (the model may still be "
+             "improving when training stops)")
 
 
 def _entries(zoo, model: str | None, zoo_group: str | None, curriculum: str | None,
@@ -69,14 +71,23 @@ def _entries(zoo, model: str | None, zoo_group: str | None, curriculum: str | No
 
 
 def model_rows(store, units, statuses) -> list[dict]:
-    """One row per checkpoint unit: the model, its key, status and training summary."""
+    """One row per checkpoint unit: the model, its key, status and training summary (with
+    its validation curve, ``val_loss`` per epoch, and whether the best epoch is the last)."""
+    from wmbench import api
+
+    hist = api.train_histories([u for u, s in zip(units, statuses, strict=True)
+                                if s in ("cached", "computed")], store=store)
     rows = []
     for u, s in zip(units, statuses, strict=True):
         e = u.entry
         man = store.manifest("checkpoint", u.key) if s in ("cached", "computed") else {}
+        h = hist.get(u.key)
         rows.append({"model": e.name, "key": u.key, "status": s, "arch": e.arch.arch,
                      "anchor": e.arch.anchor, "curriculum": e.curriculum.name, "seed": e.seed,
                      "best_epoch": man.get("best_epoch"),
+                     "epochs": None if h is None else h.epochs,
+                     "best_is_last": None if h is None else h.best_is_last,
+                     "val_loss": None if h is None else list(h.val_loss),
                      "init_val_loss": man.get("init_val_loss"),
                      "best_val_loss": man.get("best_val_loss"), "wall_s": man.get("wall_s"),
                      "weights_sha256": man.get("weights_sha256"),
@@ -94,9 +105,17 @@ def _table(rows: list[dict], title: str) -> Table:
         t.add_column(c, justify=j)
     for r in rows:
         t.add_row(escape(r["model"]), r["curriculum"], str(r["seed"]), r["key"],
-                  f"[{STYLE.get(r['status'], '')}]{r['status']}[/]", fmt(r["best_epoch"]),
+                  f"[{STYLE.get(r['status'], '')}]{r['status']}[/]", best_epoch(r),
                   fmt(r["init_val_loss"], 5), fmt(r["best_val_loss"], 5), fmt(r["wall_s"], 1))
     return t
+
+
+def best_epoch(r: dict) -> str:
+    """'27/32', or '32/32 ⚑' when the best epoch is the last; '-' untrained."""
+    if r.get("best_epoch") is None:
+        return "-"
+    of = f"/{r['epochs']}" if r.get("epochs") is not None else ""
+    return f"{r['best_epoch']}{of}" + (" ⚑" if r.get("best_is_last") else "")
 
 
 def default_workers() -> int:
@@ -154,6 +173,8 @@ def train(
         return emit_records_csv(rows, MODEL_CSV)
     if not quiet:
         stdout.print(_table(rows, f"checkpoints in {store.root}"))
+        if any(r.get("best_is_last") for r in rows):
+            stdout.print(LAST_NOTE, style="dim", highlight=False)
         stderr.print(f"{res.n_cached} cached (cache hit), {res.n_computed} trained "
                      f"in {res.wall_s:.1f} s", highlight=False)
 
@@ -200,13 +221,19 @@ def models(
         return emit_records_csv(rows, (*MODEL_CSV, "scenario", "train_command"))
     t = Table(title=escape(f"models of {zoo.source} (store {store.root})"), title_justify="left")
     for c in ("model", "arch", "anchor", "curriculum", "seed", "key", "checkpoint",
-              "best val"):
+              "best epoch", "best val"):
         t.add_column(c)
     for r in rows:
         style = "green" if r["status"] == "trained" else "yellow"
         t.add_row(escape(r["model"]), r["arch"], r["anchor"], r["curriculum"], str(r["seed"]),
-                  r["key"], f"[{style}]{r['status']}[/]", fmt(r["best_val_loss"], 5))
+                  r["key"], f"[{style}]{r['status']}[/]", best_epoch(r),
+                  fmt(r["best_val_loss"], 5))
     stdout.print(t)
+    last = [r["model"] for r in rows if r.get("best_is_last")]
+    if last:
+        stdout.print(f"{len(last)} of {sum(r['status'] == 'trained' for r in rows)} trained "
+                     f"models: {LAST_NOTE}; `--json` has every validation curve",
+                     highlight=False)
     stdout.print("groups: " + "; ".join(f"{g} ({len(zoo.resolve(g))})" for g in zoo.groups),
                  highlight=False)
     missing = [r for r in rows if r["status"] == "missing"]

@@ -179,6 +179,15 @@ class StudyData:
         self.used.setdefault(tag, []).extend(dict.fromkeys(run.inputs.values()))
         return run
 
+    def train_histories(self, tag: str) -> list:
+        """The TrainHistory (validation curve, best epoch) of every model this design
+        trains (the study's zoo and the design's), in zoo order."""
+        from wmbench.runs.kinds.learned import read_history
+        from wmbench.study import stage_units
+
+        return [read_history(self.store, u)
+                for u in self.need(stage_units(self.ctx, "models"), tag)]
+
     def errorshape(self, tag: str) -> list[dict]:
         from wmbench.runs.kinds.errorshape import ErrorShapeSettings
 

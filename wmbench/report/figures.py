@@ -687,3 +687,34 @@ def trajectory(path_xy: np.ndarray | None, runs: dict[str, tuple[np.ndarray, np.
     ax.grid(alpha=0.3)
     legend(fig, [ax], ncols=3 if true_xy is None else 2)
     return fig
+
+
+@styled
+def validation_curves(panels: Sequence[dict]) -> Figure:
+    """Validation loss per epoch of trained models: panels of {title, curves: {model:
+    val_loss (epochs + 1,) with epoch 0 the untrained model}, flagged: models whose best
+    epoch is the last}. A model at its first training seed is labelled; its other seeds
+    share its look, thinner; x: a flagged model's last (and best) epoch."""
+    panels = [p for p in panels if p["curves"]]
+    rows, cols = _grid(len(panels))
+    fig, axes = _fig(rows, cols, 3.4 * cols + 0.4, 2.9 * rows + 0.8)
+    for ax, p in zip(axes, panels, strict=False):
+        for m, v in p["curves"].items():
+            base, _, seed = m.partition("@")
+            lk = look(base)
+            e = np.arange(len(v))
+            ax.plot(e[1:], v[1:], lk.ls, color=lk.color, lw=1.3 if not seed else 0.7,
+                    alpha=1.0 if not seed else 0.6,
+                    label=N.observer(base) if not seed else "_seed")
+            if m in p.get("flagged", ()):
+                ax.plot(e[-1], v[-1], "x", color="#000000", ms=5, mew=1.2,
+                        label="best epoch = last")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("validation loss")
+        ax.set_title(p["title"])
+        _log_axis(ax)
+        ax.grid(alpha=0.3)
+    for ax in axes[len(panels):]:
+        ax.set_visible(False)
+    legend(fig, axes, ncols=4)
+    return fig

@@ -163,6 +163,43 @@ class TrainTask:
 
 
 
+@dataclass(frozen=True)
+class TrainHistory:
+    """A checkpoint's validation curve from its ``train_history`` table: ``val_loss``
+    (epochs + 1,), epoch 0 the untrained model's; ``best_epoch`` (1..epochs), the epoch
+    whose parameters the checkpoint holds (the least validation loss)."""
+
+    model: str
+    epochs: int
+    best_epoch: int
+    val_loss: tuple[float, ...]
+    train_loss: tuple[float | None, ...]
+    arch: str = ""  # gru | ssm
+    anchor: str = ""  # dr | ekf
+
+    @property
+    def best_is_last(self) -> bool:
+        """The best validation loss came at the last epoch: the model may still be
+        improving when training stops."""
+        return self.best_epoch == self.epochs
+
+    @property
+    def best_val_loss(self) -> float:
+        return self.val_loss[self.best_epoch]
+
+
+def read_history(store, unit: CheckpointUnit) -> TrainHistory:
+    """The stored ``train_history`` of a trained checkpoint unit."""
+    rows = sorted(store.read("train_history", unit.key).to_pylist(), key=lambda r: r["epoch"])
+    val = tuple(float(r["val_loss"]) for r in rows)
+    best = min(range(1, len(val)), key=lambda e: (val[e], e)) if len(val) > 1 else 0
+    man = store.manifest("checkpoint", unit.key)
+    best = int(man.get("best_epoch", best))
+    return TrainHistory(unit.entry.name, len(val) - 1, best, val,
+                        tuple(None if r["train_loss"] is None else float(r["train_loss"])
+                              for r in rows), unit.entry.arch.arch, unit.entry.arch.anchor)
+
+
 def build_datasets(ctx: BuildContext, units: list[DatasetUnit], size: Sizing) -> list:
     """One task per dataset."""
     return [DatasetTask(u) for u in units]
