@@ -11,7 +11,7 @@ def test_mini_study_end_to_end(mini_chain):
                   "Combined sensing degradation", "Measurement-update interval",
                   "Horizon x update-interval grid", "Four offline protocols",
                   "Sensitivity to the training seed", "Matched-data controls",
-                  "SSM ablations", "Equal position RMSE"):
+                  "SSM ablations", "Training: the best validation epoch", "Equal position RMSE"):
         for design in ("paper", "robust"):
             assert any(line.startswith(f"## {title}") and line.endswith(f"({design} design)")
                        for line in md.splitlines()), (title, design)
@@ -23,22 +23,26 @@ def test_mini_study_end_to_end(mini_chain):
     assert sum(r.startswith("| ") for r in board.splitlines()) == 1 + 6  # header, six scores
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
     per_design = ("sweeps", "lb_sweep", "proxy_scatter", "growth", "ksweep", "grid", "modes",
-                  "seeds", "matched", "errorshape", "example")
+                  "seeds", "matched", "training", "errorshape", "example")
     assert figs == sorted([f"{d}-{n}.png" for d in ("paper", "robust") for n in per_design]
                           + ["paper-proxies.png"])
     assert all((out / "figures" / f).stat().st_size > 5000 for f in figs)
     assert html.count("data:image/png;base64,") == len(figs)  # self-contained
     assert "Command: `wmbench" in md
-    # the claim table: one row per claim, a verdict for each design, per training seed
+    # the claim table: one row per claim, per design the pooled verdict, how many
+    # training seeds agree, and each training seed's estimate
     claims = md.split("## The paper's conclusions")[1].split("\n# ")[0]
+    assert "two-level studentized bootstrap" in claims and "basic bootstrap" in claims
     rows = [r for r in claims.splitlines() if r.startswith("| ") and "---" not in r][1:]
     assert len(rows) == 15
     for r in rows:
         cells = r.split(" | ")
-        assert any(v in cells[2] for v in ("holds", "does not hold", "not resolved")), r
-        if "**holds**" in cells[3] or "hold**" in cells[3] or "resolved**" in cells[3]:
-            assert "seed 1:" in cells[3] or "+" in cells[3] or "-" in cells[3], r
-    assert sum("seed 1:" in r for r in rows) >= 12  # robust: one estimate per training seed
+        for c in cells[2:4]:
+            assert any(f"**{v}**" in c for v in ("holds", "does not hold", "not resolved")), r
+        assert "training seeds agree" not in cells[2]  # one training seed: nothing to pool
+    robust = [r.split(" | ")[3] for r in rows]
+    assert sum("/2 training seeds agree" in c and "seed 1:" in c for c in robust) == 14
+    assert sum("(exact)" in c for c in robust) == 1  # the error shapes: no seeds at all
 
     store = mini_chain.store
     before = {p: p.stat().st_mtime_ns for p in store.rglob("*.parquet")}

@@ -21,7 +21,8 @@ def test_every_figure_in_three_formats(mini_chain):
     figdir = mini_chain.out / "figures"
     md = (mini_chain.out / "index.md").read_text()
     stems = sorted(p.stem for p in figdir.glob("*.png"))
-    assert len(stems) == 23  # 11 per design, and the paper design's proxy leaderboard
+    assert len(stems) == 25  # 12 per design (training curves included), and the paper
+    # design's proxy leaderboard
     for s in stems:
         with Image.open(figdir / f"{s}.png") as im:
             assert tuple(round(v) for v in im.info["dpi"]) == (200, 200), s
@@ -37,7 +38,7 @@ def test_every_table_as_csv_and_latex(mini_chain):
     headings = [ln for ln in md.splitlines() if ln.startswith("## ") and ln.endswith(" design)")
                 and not ln.startswith("## Figures")]
     links = re.findall(r"Table as \[CSV\]\((tables/[^)]+)\.csv\), \[LaTeX\]\(\1\.tex\)", md)
-    assert len(links) == len(headings) == 26  # 12 per design, 2 proxy tables (paper)
+    assert len(links) == len(headings) == 28  # 13 per design, 2 proxy tables (paper)
     for stem in links:
         rows = list(csv.reader(io.StringIO((out / f"{stem}.csv").read_text())))
         header, body = rows[0], rows[1:]
@@ -52,10 +53,15 @@ def test_every_table_as_csv_and_latex(mini_chain):
     nominal = list(csv.DictReader(io.StringIO((out / "tables/paper-nominal.csv").read_text())))
     assert float(nominal[0]["cross-track RMSE (m) ±95%"]) >= 0
     assert float(nominal[0]["cross-track RMSE (m) (paper)"]) == 1.045
-    # the claim table: one CSV row per claim, design and training seed
+    # the claim table: per claim and design a pooled row, then one per training seed
     claims = list(csv.DictReader(io.StringIO((out / "tables/claims.csv").read_text())))
-    assert len(claims) == 15 * (1 + 2)
+    assert len(claims) == 15 * ((1 + 1) + (1 + 2))
     assert {c["verdict"] for c in claims} <= {"holds", "does not hold", "not resolved"}
+    pooled = [c for c in claims if c["training_seed"] == "pooled"]
+    assert len(pooled) == 30 and all(c["seeds_agree"] for c in pooled)
+    robust = {c["claim_id"]: c for c in pooled if c["design"] == "robust"}
+    assert robust["errorshape"]["interval"] == "exact"
+    assert "two-level" in robust["replay_rho"]["interval"]
     assert r"\toprule" in (out / "tables/claims.tex").read_text()
 
 
@@ -76,7 +82,7 @@ def built(mini_chain):
 
 def test_built_figures_use_display_names_and_keep_legends_off_the_data(built):
     rep, before = built
-    assert len(rep.figures) == 23
+    assert len(rep.figures) == 25
     seen = set()
     for f in rep.figures:
         fig = f.figure

@@ -110,9 +110,14 @@ def report(study: Annotated[Path | None, typer.Option(
             "claims": [{"id": cid, "claim": next(iter(by.values())).spec.text,
                         "statistic": next(iter(by.values())).spec.statistic,
                         "paper": next(iter(by.values())).spec.paper,
-                        "designs": {dn: {"verdict": r.verdict, "estimates": {
-                            str(ts): {"value": e.value, "lo": e.lo, "hi": e.hi}
-                            for ts, e in r.estimates.items()},
+                        "designs": {dn: {
+                            "verdict": r.verdict,
+                            "pooled": {"value": r.pooled.value, "lo": r.pooled.lo,
+                                       "hi": r.pooled.hi},
+                            "seeds_agree": r.agreeing,
+                            "estimates": {str(ts): {"value": e.value, "lo": e.lo, "hi": e.hi,
+                                                    "verdict": r.seed_verdicts[ts]}
+                                          for ts, e in r.estimates.items()},
                             "details": {str(ts): v for ts, v in r.details.items()}}
                             for dn, r in by.items()}}
                        for cid, by in rep.claims.items()],
@@ -124,7 +129,10 @@ def report(study: Annotated[Path | None, typer.Option(
         style = {"holds": "green", "does not hold": "red", "not resolved": "yellow"}
         for by in rep.claims.values():
             first = next(iter(by.values()))
-            marks = "  ".join(f"{dn}: [{style[r.verdict]}]{r.verdict}[/]" for dn, r in by.items())
+            marks = "  ".join(f"{dn}: [{style[r.verdict]}]{r.verdict}[/]"
+                              + (f" ({r.agreeing}/{len(r.measured)})"
+                                 if len(r.measured) > 1 and r.spec.kind != "exact" else "")
+                              for dn, r in by.items())
             stdout.print(f"{marks}  {escape(first.spec.text)}", highlight=False)
         stderr.print(f"wrote {paths['md']}, {paths['html']} and {len(rep.figures)} figures "
                      f"in {paths['figures']}", highlight=False)

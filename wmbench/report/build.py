@@ -18,6 +18,7 @@ from wmbench.report import names as N
 from wmbench.report import paper_numbers as P
 from wmbench.report.claims import ClaimResult, evaluate
 from wmbench.report.data import StudyData
+from wmbench.stats.intervals import INTERVAL_LABEL
 from wmbench.study import Design, StudyContext
 
 if TYPE_CHECKING:
@@ -205,8 +206,11 @@ def _selection(d: StudyData, rep: Section) -> None:
         f"wmbench rank -o {st.obs_primary} -c {st.c_sweep} --seeds {n} "
         + " ".join(f"-m {m}" for m in st.rank_selection)
         + f" --seed-bootstrap {st.seed_bootstrap}",
-        f"[brackets]: 2.5-97.5% over {st.seed_bootstrap} resamples of the evaluation seeds "
-        "(per condition, with replacement; a stability range, not a CI centred on the estimate)",
+        f"[brackets]: {INTERVAL_LABEL} ({st.seed_bootstrap} resamples of the evaluation "
+        "seeds per condition; the interval is for the statistic with infinitely many "
+        "evaluation seeds, which a rank statistic of noisy means underestimates (rho) or "
+        "overstates (failures, regret): it need not be centred on the estimate; "
+        "docs/statistics.md, 'Intervals')",
         d.used["selection"]))
     # proxy scatter: replay vs measurement-free, closed loop on y
     cl = [r for r in d.summary("closedloop", st.obs_primary, st.c_sweep, "scatter")
@@ -390,17 +394,20 @@ def _seed_sensitivity(d: StudyData, rep: Section) -> None:
             v = [cl[(o, c, "ct_rmse_m")]["mean"] for o in names]
             vals.append(v)
             paper = P.SEEDS_SSM_EKF_LB.get(c) if m == "ssm_ekf+lb" else None
-            rows.append([m, c, *[f3(x) for x in v], f3(float(np.std(v))),
+            rows.append([m, c, *[f3(x) for x in v], f3(float(np.std(v, ddof=1))),
                          "-" if paper is None else " / ".join(f3(x) for x in paper)])
         series[m] = [float(np.mean(v)) for v in vals]
         lo[m] = [min(v) for v in vals]
         hi[m] = [max(v) for v in vals]
     rep.tables.append(Table(
         "seeds", "Sensitivity to the training seed",
-        ["model", "condition", *[f"seed {s}" for s in st.training_seeds], "sd over seeds",
+        ["model", "condition", *[f"seed {s}" for s in st.training_seeds],
+         "sd over training seeds (n-1)",
          "paper (SSM-EKF† seeds 0/1/2)"], rows,
         f"wmbench closedloop -o {','.join(obs)} -c {st.c_seedcheck} --seeds {n}",
-        f"cross-track RMSE (m), each a mean over {n} evaluation seeds", d.used["seeds"]))
+        f"cross-track RMSE (m), each a mean over {n} evaluation seeds; sd: the sample "
+        f"standard deviation over the {len(st.training_seeds)} training seeds (n - 1 in the "
+        "denominator)", d.used["seeds"]))
     rep.figures.append(Fig(
         "seeds", "Closed-loop cross-track RMSE across training seeds",
         F.bars(conds, series, "cross-track RMSE (m)", "mean over training seeds, whiskers min-max",
@@ -445,6 +452,38 @@ def _ablations(d: StudyData, rep: Section) -> None:
         f"wmbench closedloop -o {st.obs_ablations} -c {st.c_ablations} --seeds {n}",
         "cross-track RMSE (m); the paper names these ablations but reports no numbers",
         d.used["ablations"]))
+
+
+def _training(d: StudyData, rep: Section) -> None:
+    """Every model of the design: its best validation epoch, flagged when it is the last
+    (the model may still be improving when training stops), and the validation curves."""
+    hist = d.train_histories("training")
+    flagged = [h for h in hist if h.best_is_last]
+    rows = [[h.model, f"{h.best_epoch}/{h.epochs}" + (" ⚑" if h.best_is_last else ""),
+             f3(h.val_loss[0], 4), f3(h.best_val_loss, 4),
+             f3(h.val_loss[-1], 4)] for h in hist]
+    fams: dict[str, list] = {}
+    for h in flagged:
+        fams.setdefault(h.model.partition("@")[0], []).append(h.model)
+    rep.tables.append(Table(
+        "training", "Training: the best validation epoch of every model",
+        ["model", "best epoch", "val loss, untrained", "val loss, best", "val loss, last"],
+        rows, "wmbench models --json (train_history of each checkpoint)",
+        f"⚑: the best validation epoch is the last ({len(flagged)} of {len(hist)} models): "
+        "the model may still be improving when training stops; the checkpoint is the best "
+        "epoch's parameters", d.used["training"]))
+    panels: dict[str, dict] = {}
+    for h in hist:
+        key = f"{h.arch.upper()}-{h.anchor.upper()}"
+        p = panels.setdefault(key, {"title": key, "curves": {}, "flagged": []})
+        p["curves"][h.model] = list(h.val_loss)
+        if h.best_is_last:
+            p["flagged"].append(h.model)
+    rep.figures.append(Fig(
+        "training", "Validation loss per epoch", F.validation_curves(list(panels.values())),
+        f"Each model's validation loss after each of its {hist[0].epochs if hist else 0} "
+        "epochs (log scale); x: the best epoch is the last.",
+        "wmbench models --json", d.used["training"]))
 
 
 def _error_shapes(d: StudyData, rep: Section) -> None:
@@ -519,7 +558,7 @@ def proxy_section(rep: Section, run, px, command: str) -> None:
          f"held-out {px.criterion}"], rows,
         f"{command} --seed-bootstrap {px.seed_bootstrap} --splits {px.splits}"
         + ("" if not px.scores else " " + " ".join(f"-m {m}" for m in px.scores)),
-        f"[brackets]: 2.5-97.5% over {px.seed_bootstrap} seed resamples (the paired "
+        f"[brackets]: {INTERVAL_LABEL} ({px.seed_bootstrap} resamples; the paired "
         f"difference to {px.baseline} is the fair comparison); held out: {px.splits} random "
         "splits of the conditions in halves, the best score by the criterion on one half, "
         "scored on the other (docs/statistics.md, 'Proxy leaderboard')",
@@ -544,11 +583,12 @@ def proxy_section(rep: Section, run, px, command: str) -> None:
             f"{100 * (h.share_not_worse or 0):.1f}% of the evaluation halves; optimism "
             f"{h.optimism:+.3f}; brackets: 2.5-97.5% over splits", []))
     rep.figures.append(Fig(
-        "proxies", "Offline scores against closed loop (seed-bootstrap intervals)",
-        PF.interval_plot(res, top=16), "Bars: 2.5-97.5% over seed resamples; tick: the "
+        "proxies", f"Offline scores against closed loop ({INTERVAL_LABEL})",
+        PF.interval_plot(res, top=16), f"Bars: {INTERVAL_LABEL}; tick: the "
         "data's value; the best 16 scores by the criterion.",
         "wmbench proxies ...", []))
 
 
 STEPS += [_nominal, _selection, _per_condition_stats, _compound, _ksweep, _grid, _modes,
-          _seed_sensitivity, _matched, _ablations, _error_shapes, _example, _proxies]
+          _seed_sensitivity, _matched, _ablations, _training, _error_shapes, _example,
+          _proxies]

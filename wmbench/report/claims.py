@@ -1,75 +1,75 @@
 """The paper's conclusions as checkable claims, each tested at every design of a study.
 
 A claim is measured by one statistic whose sign says whether it holds (positive: as the
-paper claims), with an interval from resampling the evaluation seeds: the rank
-tables' seed-bootstrap replicates for agreement claims, a paired seed bootstrap of
-closed-loop means for performance claims. A design with several training seeds gives
-one estimate per training seed, and the verdict asks for all of them:
+paper claims). Each training seed of a design gives the statistic on its data and its
+evaluation-seed bootstrap replicates (the rank tables' stored replicates for agreement
+claims; a stratified, paired seed bootstrap of closed-loop means for performance
+claims), hence a per-training-seed interval (``wmbench.stats.intervals.INTERVAL_LABEL``).
+One interval per claim covers both sources of variation: the two-level studentized
+bootstrap over training seeds and, within each, evaluation seeds
+(``wmbench.stats.intervals.two_level_interval``, ``POOLED_LABEL``; with one training seed
+it is that seed's interval). The verdict is read off that one interval:
 
-* **holds**: at every training seed the interval lies on the claimed side of zero;
-* **does not hold**: at some training seed it lies entirely on the other side;
-* **not resolved**: otherwise (some interval covers zero, none contradicts the claim).
+* **holds**: it lies above zero (on the claimed side);
+* **does not hold**: it lies entirely below zero;
+* **not resolved**: it covers zero.
 
-A "no gain" claim (the paper says a change does *not* help) holds unless some
-training seed shows a gain whose interval excludes zero. A "point" claim has no
-sampling interval (deterministic inputs, or a count over cells); its verdict
-follows the sign of the point estimate.
+A "no gain" claim (the paper says a change does *not* help) holds unless the interval
+lies entirely below zero (a gain). An "exact" claim has no sampling variation (a
+deterministic computation, the same at every training seed); its verdict is the sign of
+its value. Beside the pooled verdict: how many training seeds, each judged by its own
+interval, reach the same verdict.
 
-``verdict`` and ``bootstrap_means`` are pure functions; the specs of ``claims(study)``
-measure a ``StudyData`` (one design, one training seed).
+``verdict`` is a pure function; the specs of ``claims(study)`` measure a ``StudyData``
+(one design, one training seed) and return a :class:`Measured`.
 """
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from wmbench.report import paper_numbers as P
-from wmbench.stats.intervals import Estimate, percentile_interval, replicate_estimate
+from wmbench.stats.intervals import (
+    Estimate,
+    replicate_estimate,
+    seed_bootstrap,
+    two_level_interval,
+)
 
 HOLDS, FAILS, OPEN = "holds", "does not hold", "not resolved"
-KINDS = ("positive", "no_gain", "point")
-N_BOOT = 2000  # paired seed-bootstrap replicates of closed-loop means
+KINDS = ("positive", "no_gain", "exact")
+N_BOOT = 2000  # paired seed-bootstrap replicates of closed-loop means, per training seed
+N_POOLED = 4000  # two-level bootstrap replicates of a claim over training seeds
 
 
-def verdict(estimates: Sequence[Estimate], kind: str = "positive") -> str:
-    """The verdict of one claim over the training seeds of a design (see the module doc)."""
+def verdict(estimate: Estimate, kind: str = "positive") -> str:
+    """The verdict of one claim from its interval (see the module doc)."""
     if kind not in KINDS:
         raise ValueError(f"unknown claim kind {kind!r}")
-    if not estimates:
-        return OPEN
-    if kind == "point":
-        vals = [e.value for e in estimates]
-        if any(not np.isfinite(v) for v in vals):
-            return OPEN
-        return HOLDS if all(v > 0 for v in vals) else FAILS if all(v <= 0 for v in vals) else OPEN
-    signs = [e.excludes_zero() for e in estimates]
+    if kind == "exact":
+        v = estimate.value
+        return OPEN if not np.isfinite(v) else HOLDS if v > 0 else FAILS
+    side = estimate.excludes_zero()
     if kind == "no_gain":
-        return FAILS if any(s == -1 for s in signs) else HOLDS
-    if all(s == 1 for s in signs):
-        return HOLDS
-    return FAILS if any(s == -1 for s in signs) else OPEN
+        return FAILS if side == -1 else HOLDS
+    return HOLDS if side == 1 else FAILS if side == -1 else OPEN
 
 
-def bootstrap_means(samples: np.ndarray, fn: Callable[[np.ndarray], np.ndarray], n_boot: int,
-                    rng: np.random.Generator | int, level: float = 0.95) -> Estimate:
-    """``fn`` of the per-row means of ``samples`` (rows: observers, columns: seeds, paired:
-    the same seed in every row) with a percentile interval over ``n_boot`` resamples of the
-    seeds (the same resample for every row). ``fn`` maps an array (..., rows) of means to
-    (...) statistics. Seeds where any row is missing are dropped."""
-    x = np.asarray(samples, dtype=float)
-    x = x[:, np.all(np.isfinite(x), axis=0)]
-    if x.shape[1] == 0:
-        return Estimate(float("nan"))
-    value = float(fn(x.mean(axis=1)))
-    if n_boot <= 0 or x.shape[1] < 2:
-        return Estimate(value)
-    idx = np.random.default_rng(rng).integers(0, x.shape[1], size=(n_boot, x.shape[1]))
-    means = x[:, idx].mean(axis=2).T  # (n_boot, rows)
-    lo, hi = percentile_interval(fn(means), level)
-    return Estimate(value, lo, hi)
+@dataclass(frozen=True)
+class Measured:
+    """A claim's statistic at one training seed: ``replicates`` (R + 1,), rep 0 on the data,
+    reps 1.. over resampled evaluation seeds (size 1: no interval), and what was measured."""
+
+    replicates: np.ndarray
+    detail: str
+
+    @property
+    def value(self) -> float:
+        return float(self.replicates[0])
 
 
 @dataclass(frozen=True)
@@ -78,23 +78,66 @@ class ClaimSpec:
     text: str
     paper: str  # the authors' numbers
     statistic: str  # what is measured; positive means as the paper claims
-    measure: Callable  # (StudyData) -> (Estimate, detail str)
+    measure: Callable  # (StudyData) -> Measured
     kind: str = "positive"
+
+
+def pooled_rng(boot_seed: int, claim_id: str, design: str) -> np.random.Generator:
+    """The two-level bootstrap's generator of one claim at one design."""
+    return np.random.default_rng([boot_seed, 4, zlib.crc32(f"{design}:{claim_id}".encode())])
 
 
 @dataclass
 class ClaimResult:
     spec: ClaimSpec
     design: str
-    estimates: dict[int, Estimate] = field(default_factory=dict)  # training seed -> estimate
-    details: dict[int, str] = field(default_factory=dict)
+    measured: dict[int, Measured] = field(default_factory=dict)  # training seed -> Measured
+    boot_seed: int = 0
+
+    @property
+    def estimates(self) -> dict[int, Estimate]:
+        """Per training seed: its statistic with its evaluation-seed interval."""
+        if self.spec.kind == "exact":
+            return {ts: Estimate(m.value) for ts, m in self.measured.items()}
+        return {ts: replicate_estimate(m.replicates) for ts, m in self.measured.items()}
+
+    @property
+    def details(self) -> dict[int, str]:
+        return {ts: m.detail for ts, m in self.measured.items()}
+
+    @property
+    def pooled(self) -> Estimate:
+        """The claim's one estimate over every training seed (mean) and its interval over
+        training and evaluation seeds."""
+        if not self.measured:
+            return Estimate(float("nan"))
+        if self.spec.kind == "exact":
+            return Estimate(float(np.mean([m.value for m in self.measured.values()])))
+        if "_pooled" not in self.__dict__:
+            self.__dict__["_pooled"] = two_level_interval(
+                [m.replicates for m in self.measured.values()], N_POOLED,
+                pooled_rng(self.boot_seed, self.spec.id, self.design))
+        return self.__dict__["_pooled"]
 
     @property
     def verdict(self) -> str:
-        return verdict(list(self.estimates.values()), self.spec.kind)
+        if not self.measured:
+            return OPEN
+        return verdict(self.pooled, self.spec.kind)
+
+    @property
+    def seed_verdicts(self) -> dict[int, str]:
+        """Each training seed's verdict from its own interval."""
+        return {ts: verdict(e, self.spec.kind) for ts, e in self.estimates.items()}
+
+    @property
+    def agreeing(self) -> int:
+        """How many training seeds, each judged alone, reach the pooled verdict."""
+        v = self.verdict
+        return sum(sv == v for sv in self.seed_verdicts.values())
 
     def spread(self) -> tuple[float, float] | None:
-        vals = [e.value for e in self.estimates.values()]
+        vals = [m.value for m in self.measured.values()]
         return (min(vals), max(vals)) if len(vals) > 1 else None
 
 
@@ -102,11 +145,9 @@ def evaluate(datas: Sequence, design: str) -> list[ClaimResult]:
     """Every claim at one design; ``datas``: one StudyData per training seed."""
     out = []
     for spec in claims(datas[0].study):
-        res = ClaimResult(spec, design)
+        res = ClaimResult(spec, design, boot_seed=datas[0].study.boot_seed)
         for d in datas:
-            est, detail = spec.measure(d)
-            res.estimates[d.tseed] = est
-            res.details[d.tseed] = detail
+            res.measured[d.tseed] = spec.measure(d)
         out.append(res)
     return out
 
@@ -117,7 +158,7 @@ def _reps(run, metric: str, stat: str) -> np.ndarray:
     t = run.result.replicates
     if t is None:
         row = next(r for r in run.result.summary.to_pylist() if r["metric"] == metric)
-        return np.array([float(row[stat])])
+        return np.array([np.nan if row[stat] is None else float(row[stat])])
     rows = [r for r in t.to_pylist() if r["metric"] == metric]
     rows.sort(key=lambda r: r["rep"])
     return np.array([np.nan if r[stat] is None else float(r[stat]) for r in rows])
@@ -127,8 +168,7 @@ def _rank_diff(tag: str, a: str, b: str, stat: str = "rho", sign: float = 1.0):
     def measure(d):
         run = d.rank(tag)
         ra, rb = _reps(run, a, stat), _reps(run, b, stat)
-        est = replicate_estimate(sign * (ra - rb))
-        return est, f"{stat} {a} {ra[0]:.3f} vs {b} {rb[0]:.3f}"
+        return Measured(sign * (ra - rb), f"{stat} {a} {ra[0]:.3f} vs {b} {rb[0]:.3f}")
     return measure
 
 
@@ -138,35 +178,46 @@ def _modes_lowest(d):
     pol, others = st.modes_metrics[-1], st.modes_metrics[:-1]
     reps = np.stack([_reps(run, m, "rho") for m in others])
     rp = _reps(run, pol, "rho")
-    est = replicate_estimate(reps.min(axis=0) - rp)
     vals = ", ".join(f"{m} {r[0]:.3f}" for m, r in zip(others, reps, strict=True))
-    return est, f"rho {pol} {rp[0]:.3f}; {vals}"
+    return Measured(reps.min(axis=0) - rp, f"rho {pol} {rp[0]:.3f}; {vals}")
 
 
 def _regret_diff(d):
+    """Mean regret of picking by the rollout score minus by replay, over the seed
+    bootstrap's replicates; the paper's test (paired bootstrap over conditions, sign-flip
+    p) in the detail."""
     st = d.study
     run = d.rank("selection")
     a, b = st.rank_compare[0]
     r = next(x for x in run.result.summary.to_pylist() if x["metric"] == a)
     diff, lo, hi = r.get("diff_regret_mean"), r.get("diff_lo"), r.get("diff_hi")
+    reps = _reps(run, b, "regret_mean") - _reps(run, a, "regret_mean")
     if diff is None:
-        return Estimate(float("nan")), "no comparison"
-    return (Estimate(-diff, -hi, -lo),
-            f"{a} - {b} mean regret {diff:+.4f} m, 95% bootstrap CI over conditions "
-            f"[{lo:+.4f}, {hi:+.4f}], sign-flip p {r.get('p_signflip'):.4f}")
+        return Measured(reps, "no comparison")
+    return Measured(reps, f"{a} - {b} mean regret {diff:+.4f} m; the paper's test, a paired "
+                    f"bootstrap over conditions: [{lo:+.4f}, {hi:+.4f}], sign-flip p "
+                    f"{r.get('p_signflip'):.4f}")
 
 
-def _closedloop(obs: list[str], cond: str, fn, what: str):
+def _closedloop(obs: list[str], cond: str, fn, what: str, multi: bool = False):
     """A statistic of closed-loop mean cross-track errors of ``obs`` (names at training
-    seed 0; the StudyData maps them to its training seed) at ``cond``."""
+    seed 0; the StudyData maps them to its training seed) at condition ``cond`` (``fn``
+    maps means (..., O) to (...)) or, with ``multi``, at the conditions of the spec
+    ``cond`` (``fn`` maps means (..., O, C) to (...)), over a paired seed bootstrap
+    stratified by condition (``intervals.seed_bootstrap``)."""
     def measure(d):
         names = d.names(obs)
-        vals = d.seed_values("closedloop", names, cond, "ct_rmse_m", f"claim:{cond}")
-        x = np.stack([vals[n] for n in names])
+        conds = [c.name for c in d.conds(cond)] if multi else [cond]
+        x = np.stack([np.stack([d.seed_values("closedloop", names, c, "ct_rmse_m",
+                                              f"claim:{c}")[n] for c in conds])
+                      for n in names])  # (O, C, S)
         rng = np.random.default_rng([d.study.boot_seed, 3, d.tseed])
-        est = bootstrap_means(x, fn, N_BOOT, rng)
-        means = ", ".join(f"{n} {np.nanmean(v):.3f}" for n, v in zip(names, x, strict=True))
-        return est, f"{what}: {means} (m, mean of {x.shape[1]} seeds)"
+        reps = seed_bootstrap(x if multi else x[:, 0], fn, N_BOOT, rng)
+        if multi:
+            return Measured(reps, f"{what} ({x.shape[2]} seeds per condition)")
+        means = ", ".join(f"{n} {np.nanmean(v):.3f}" for n, v in zip(names, x[:, 0],
+                                                                      strict=True))
+        return Measured(reps, f"{what}: {means} (m, mean of {x.shape[2]} seeds)")
     return measure
 
 
@@ -194,26 +245,36 @@ def _errorshape(d):
     sh = {r["shape"]: r for r in d.errorshape("errorshape")}
     same = [sh[s]["ct_rmse_m"] for s in sh if s not in ("none", "heading_bias")]
     spread = max(same) - min(same)
-    return (Estimate(spread - 0.05),
-            f"cross-track of the five 0.30 m shapes spans {min(same):.3f}-{max(same):.3f} m "
-            f"(heading bias alone {sh['heading_bias']['ct_rmse_m']:.3f} m); statistic = "
-            "spread - 0.05 m")
+    return Measured(np.array([spread - 0.05]),
+                    f"cross-track of the five 0.30 m shapes spans {min(same):.3f}-"
+                    f"{max(same):.3f} m (heading bias alone {sh['heading_bias']['ct_rmse_m']:.3f}"
+                    " m); statistic = spread - 0.05 m; a deterministic shadow plant (no noise, "
+                    "no seeds, no learned model): the value is exact")
 
 
-def _matched(d):
-    st = d.study
+def _matched(study):
+    """Cells (architecture, condition) in which dm300 is not the best 300-trajectory
+    curriculum, over the same paired seed bootstrap as the closed-loop claims."""
+    st = study
     names = [f"{a}+{c}" for a in st.matched_arch for c in st.matched_curricula]
-    rows = d.summary("closedloop", names, st.c_matched, "claim:matched")
-    mc = {(r["observer"], r["condition"]): r["mean"] for r in rows if r["metric"] == "ct_rmse_m"}
-    named = dict(zip(names, d.names(names), strict=True))
-    best = []
-    for a in st.matched_arch:
-        for c in [c.name for c in d.conds(st.c_matched)]:
-            vals = {cur: mc[(named[f"{a}+{cur}"], c)] for cur in st.matched_curricula}
-            best.append(min(vals, key=vals.get) == "dm300")
-    return (Estimate(float(len(best) - sum(best))),
-            f"dm300 is the best 300-trajectory curriculum in {sum(best)} of {len(best)} "
-            "(architecture, condition) cells")
+    nc = len(st.matched_curricula)
+    dm = st.matched_curricula.index("dm300")
+
+    def count(m):  # (..., O, C) means -> (...) cells where dm300 is not the best
+        m = m.reshape(*m.shape[:-2], len(st.matched_arch), nc, m.shape[-1])
+        best = np.argmin(m, axis=-2)  # (..., arch, C)
+        return (best != dm).sum(axis=(-2, -1)).astype(float)
+
+    inner = _closedloop(names, st.c_matched, count,
+                        "cells where dm300 is not the best curriculum", multi=True)
+
+    def measure(d):
+        m = inner(d)
+        cells = len(st.matched_arch) * len(d.conds(st.c_matched))
+        return Measured(m.replicates, f"dm300 is the best 300-trajectory curriculum in "
+                        f"{cells - int(m.value)} of {cells} (architecture, condition) cells "
+                        f"({m.detail.split('(')[-1]}")
+    return measure
 
 
 def claims(study) -> list[ClaimSpec]:
@@ -231,9 +292,10 @@ def claims(study) -> list[ClaimSpec]:
                   _rank_diff("selection", "rollout_pos_H20_kinf", "replay_pos",
                              "top1_failures")),
         ClaimSpec("regret_diff", "Selecting by replay gives lower mean regret than by the "
-                  "measurement-free rollout (paired bootstrap over conditions).",
+                  "measurement-free rollout.",
                   "-0.0214 m [-0.033, -0.011], p = 0.0001",
-                  "-(mean regret difference), CI over conditions", _regret_diff),
+                  "mean regret(rollout_pos_H20_kinf) - mean regret(replay_pos) (m)",
+                  _regret_diff),
         ClaimSpec("ksweep", f"At H = {H}, agreement with closed loop falls as measurement updates "
                   f"get rarer (k = {ks[0]} vs k = {ks[-1]}).", "0.916 -> 0.774 (H = 20)",
                   f"rho(k={ks[0]}) - rho(k={ks[-1]}) at H = {H}",
@@ -268,9 +330,9 @@ def claims(study) -> list[ClaimSpec]:
                               "nominal cross-track")),
         ClaimSpec("errorshape", "Equal position RMSE does not mean equal tracking error (five error "
                   "shapes of 0.30 m RMSE).", "0.25-0.64 m", "spread of cross-track - 0.05 m",
-                  _errorshape, kind="point"),
+                  _errorshape, kind="exact"),
         ClaimSpec("matched", "Matching the training outage distribution to the evaluation sweep "
                   "(deployment-matched-300) gives no consistent advantage.",
                   "dm300 worse than lb at compound", "cells where dm300 is not the best curriculum",
-                  _matched, kind="point"),
+                  _matched(study)),
     ]

@@ -7,8 +7,9 @@ from wmbench.errors import WmbenchError
 from wmbench.report import figures as F
 from wmbench.report import paper_numbers as P
 from wmbench.report.build import RANK_COLS, Report, Section, Table, _rank_rows, f3
-from wmbench.report.claims import ClaimResult, ClaimSpec, _rank_diff
+from wmbench.report.claims import ClaimResult, ClaimSpec, Measured, _rank_diff, _reps
 from wmbench.runs.plan import MissingInputs
+from wmbench.stats.intervals import INTERVAL_LABEL
 from wmbench.study import Design
 from wmbench.study.generalization import Generalization, ScenarioContext
 
@@ -36,16 +37,17 @@ class ScenarioData:
 
 
 def _regret(d: ScenarioData):
-    from wmbench.stats.intervals import Estimate
-
     g = d.ctx.g
     run = d.rank("selection")
     a = g.selection[0]
     r = next(x for x in run.result.summary.to_pylist() if x["metric"] == a)
     diff, lo, hi = r.get("diff_regret_mean"), r.get("diff_lo"), r.get("diff_hi")
-    return (Estimate(-diff, -hi, -lo),
-            f"{a} - {g.compare} mean regret {diff:+.4f} m, CI over conditions "
-            f"[{lo:+.4f}, {hi:+.4f}], sign-flip p {r.get('p_signflip'):.4f}")
+    reps = _reps(run, g.compare, "regret_mean") - _reps(run, a, "regret_mean")
+    if diff is None:
+        return Measured(reps, "no comparison")
+    return Measured(reps, f"{a} - {g.compare} mean regret {diff:+.4f} m; paired bootstrap "
+                    f"over conditions [{lo:+.4f}, {hi:+.4f}], sign-flip p "
+                    f"{r.get('p_signflip'):.4f}")
 
 
 def claims(g: Generalization) -> list[ClaimSpec]:
@@ -59,7 +61,7 @@ def claims(g: Generalization) -> list[ClaimSpec]:
                   "5 vs 18 of 24", f"top-1 failures({b}) - top-1 failures({a})",
                   _rank_diff("selection", b, a, "top1_failures")),
         ClaimSpec("regret_diff", f"Selecting by {a} gives lower mean regret than by {b}.",
-                  "-0.0214 m [-0.033, -0.011]", "-(mean regret difference), CI over conditions",
+                  "-0.0214 m [-0.033, -0.011]", f"mean regret({b}) - mean regret({a}) (m)",
                   _regret),
         ClaimSpec("ksweep", f"At H = {H}, agreement falls as measurement updates get rarer "
                   f"(k = {k0} vs k = {k1}).", "0.916 -> 0.774",
@@ -89,8 +91,8 @@ def build_generalization(store, g: Generalization) -> Report:
             f"wmbench rank -s {name} -o {g.observers} -c {g.conditions} --seeds {g.seeds} "
             + " ".join(f"-m {m}" for m in g.selection)
             + f" --seed-bootstrap {g.seed_bootstrap}",
-            f"[brackets]: 2.5-97.5% over {g.seed_bootstrap} resamples of the evaluation "
-            "seeds; the 'paper' columns are the paper's figure-eight numbers",
+            f"[brackets]: {INTERVAL_LABEL} ({g.seed_bootstrap} resamples of the "
+            "evaluation seeds); the 'paper' columns are the paper's figure-eight numbers",
             list(d.used["selection"])))
         ks = d.rank("ksweep")
         by = {r["metric"]: r for r in ks.result.summary.to_pylist()}
@@ -107,7 +109,7 @@ def build_generalization(store, g: Generalization) -> Report:
             ["k", "Spearman rho", "top-1 failures", "mean regret (m)"], rows,
             f"wmbench rank -s {name} -o {g.observers} -c {g.conditions} --seeds {g.seeds} "
             + " ".join(f"-m rollout_pos_H{g.ksweep_H}_k{k}" for k in g.ksweep_k),
-            f"[brackets]: over {g.seed_bootstrap_rest} seed resamples", [ks.key]))
+            f"[brackets]: {INTERVAL_LABEL} ({g.seed_bootstrap_rest} resamples)", [ks.key]))
         from wmbench.report.build import Fig
 
         sec.figures.append(Fig("ksweep", f"Agreement with closed loop vs k ({name})",
@@ -128,8 +130,8 @@ def build_generalization(store, g: Generalization) -> Report:
                           f"--seeds {g.seeds}")
         rep.sections.append(sec)
         for spec in specs:
-            est, detail = spec.measure(d)
-            res = ClaimResult(spec, name, {g.training_seed: est}, {g.training_seed: detail})
+            res = ClaimResult(spec, name, {g.training_seed: spec.measure(d)},
+                              boot_seed=g.boot_seed)
             rep.claims.setdefault(spec.id, {})[name] = res
     rep.claim_columns = [(n, n) for n in g.scenarios]
     return rep

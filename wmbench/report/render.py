@@ -16,6 +16,7 @@ from wmbench import tables as T
 from wmbench.report import figures as F
 from wmbench.report import names as N
 from wmbench.report.build import Report, Table
+from wmbench.stats.intervals import INTERVAL_LABEL, POOLED_LABEL
 
 
 def _md_table(columns: list[str], rows: list[list[str]]) -> str:
@@ -34,8 +35,24 @@ def _est(e, d: int = 3) -> str:
     return f"{e.value:+.{d}f} [{e.lo:+.{d}f}, {e.hi:+.{d}f}]"
 
 
+def claim_cell(r) -> tuple[str, str, list[str]]:
+    """A claim at one design: its verdict, the pooled estimate with the agreement count
+    ("4/5 training seeds agree"; empty with one training seed or an exact claim), and one
+    string per training seed (empty with one)."""
+    pooled = _est(r.pooled)
+    n = len(r.measured)
+    if r.spec.kind == "exact":
+        return r.verdict, f"{pooled} (exact)", []
+    if n == 1:
+        return r.verdict, pooled, []
+    agree = f"{r.agreeing}/{n} training seeds agree"
+    return r.verdict, f"{pooled}; {agree}", [f"seed {ts}: {_est(e)}"
+                                             for ts, e in r.estimates.items()]
+
+
 def claim_rows(rep: Report) -> tuple[list[str], list[list[str]]]:
-    """The claim table: one row per claim, per design its estimate(s) and verdict."""
+    """The claim table: one row per claim, per design its pooled verdict and estimate,
+    how many training seeds agree, and each training seed's estimate."""
     names = claim_names(rep)
     if rep.claim_columns:
         cols = ["claim", "the paper reports"] + [h for _, h in rep.claim_columns]
@@ -53,11 +70,22 @@ def claim_rows(rep: Report) -> tuple[list[str], list[list[str]]]:
             if r is None:
                 row.append("-")
                 continue
-            ests = "; ".join((f"seed {ts}: " if len(r.estimates) > 1 else "") + _est(e)
-                             for ts, e in r.estimates.items())
-            row.append(f"**{r.verdict}**: {ests}")
+            v, pooled, seeds = claim_cell(r)
+            row.append(f"**{v}**: {pooled}" + (f" ({'; '.join(seeds)})" if seeds else ""))
         rows.append(row)
     return cols, rows
+
+
+VERDICT_RULE = (
+    "Each claim is measured by one statistic (positive: as the paper claims). A design "
+    f"with several training seeds pools them: the mean over training seeds with a {POOLED_LABEL} "
+    "(training seeds resampled, and for each drawn seed its evaluation seeds, resampled "
+    "within conditions and paired across observers); with one training seed, the "
+    f"{INTERVAL_LABEL}. **holds**: the interval lies above zero; **does not hold**: it lies "
+    "below zero; **not resolved**: it covers zero (a no-gain claim holds unless the "
+    "interval lies below zero). Beside it: how many training seeds, each judged by its own "
+    f"{INTERVAL_LABEL} (in brackets after 'seed N'), reach the same verdict. An exact claim "
+    "has no sampling variation and is judged on its sign. See docs/statistics.md.")
 
 
 def claim_names(rep: Report) -> list[str]:
@@ -117,12 +145,7 @@ def write_report(rep: Report, out: Path, meta: dict, renderer: F.Renderer | None
           f"{meta['created']}. Store `{meta['store']}`. Every table and figure names the "
           "command behind it and the artifact keys it read.\n"]
     cols, rows = claim_rows(rep)
-    md.append(f"\n## The paper's conclusions, checked at each {ax}\n\n"
-              "Each claim is measured by one statistic (positive: as the paper claims) with a "
-              "95% interval over resampled evaluation seeds, at every training seed of the "
-              f"{ax}. **holds**: every interval lies above zero; **does not hold**: some "
-              "interval lies below zero; **not resolved**: otherwise. See "
-              "docs/statistics.md.\n\n")
+    md.append(f"\n## The paper's conclusions, checked at each {ax}\n\n{VERDICT_RULE}\n\n")
     md.append(_md_table(cols, rows))
     md.append(f"\nClaim table as [CSV](tables/claims.csv) (one row per claim, {ax} and "
               "training seed), [LaTeX](tables/claims.tex)\n")
@@ -167,22 +190,32 @@ def table_files(t: Table, design: str) -> dict[str, str]:
 
 
 def claim_files(rep: Report) -> dict[str, str]:
-    """The claim table: CSV one row per claim, design and training seed (verdict, value,
-    interval); LaTeX as in the report (per design, its verdict and estimates)."""
+    """The claim table: CSV one row per claim and design with the pooled verdict, estimate
+    and interval (training_seed "pooled") and one per training seed with its own;
+    LaTeX as in the report."""
     long_cols = ["claim_id", "claim", "statistic", "kind", "paper", "design", "training_seed",
-                 "verdict", "value", "lo", "hi", "detail"]
+                 "verdict", "seeds_agree", "value", "lo", "hi", "interval", "detail"]
     long_rows = []
     for cid, by in rep.claims.items():
         for dn, r in by.items():
+            p, n = r.pooled, len(r.measured)
+            label = "exact" if r.spec.kind == "exact" else (
+                POOLED_LABEL if n > 1 else INTERVAL_LABEL)
+            long_rows.append([cid, r.spec.text, r.spec.statistic, r.spec.kind, r.spec.paper,
+                              dn, "pooled", r.verdict, f"{r.agreeing}/{n}", p.value, p.lo,
+                              p.hi, label, ""])
+            seed_label = "exact" if r.spec.kind == "exact" else INTERVAL_LABEL
             for ts, e in r.estimates.items():
                 long_rows.append([cid, r.spec.text, r.spec.statistic, r.spec.kind,
-                                  r.spec.paper, dn, ts, r.verdict, e.value, e.lo, e.hi,
-                                  r.details.get(ts, "")])
+                                  r.spec.paper, dn, ts, r.seed_verdicts[ts], "", e.value,
+                                  e.lo, e.hi, seed_label, r.details.get(ts, "")])
     cols, rows = claim_rows(rep)
     rows = [[c.replace("**", "") for c in r] for r in rows]
     return {"csv": T.to_csv(long_cols, long_rows),
             "tex": T.to_latex(cols, rows, caption="The paper's conclusions, checked at each "
-                              "design: verdict and estimate [95% interval] per training seed",
+                              f"design: pooled verdict and estimate [{POOLED_LABEL}], "
+                              "training seeds agreeing, and each training seed's estimate "
+                              f"[{INTERVAL_LABEL}]",
                               label="tab:claims",
                               spec="p{0.3\\linewidth}p{0.16\\linewidth}"
                               + f"p{{{0.5 / max(len(cols) - 2, 1):.2f}\\linewidth}}"
@@ -258,13 +291,11 @@ def _html(rep: Report, meta: dict, designs: str, pngs: dict, widths: dict) -> st
                                for f in sec.figures) + "</li></ul></li>")
     toc.append("</ul></nav>")
     h += toc
+    rule = _e(VERDICT_RULE).replace("**holds**", "<b class='ok'>holds</b>").replace(
+        "**does not hold**", "<b class='no'>does not hold</b>").replace(
+        "**not resolved**", "<b class='open'>not resolved</b>")
     h.append(f"<h2 id='claims'>The paper's conclusions, checked at each {ax}</h2>"
-             "<p>Each claim is measured by one statistic (positive: as the paper claims) with "
-             "a 95% interval over resampled evaluation seeds, at every training seed of the "
-             f"{ax}. <b class='ok'>holds</b>: every interval lies above zero; <b "
-             "class='no'>does not hold</b>: some interval lies below zero; <b "
-             "class='open'>not resolved</b>: otherwise.</p>"
-             "<div class='scroll'><table class='claims'><tr>"
+             f"<p>{rule}</p><div class='scroll'><table class='claims'><tr>"
              + "".join(f"<th>{_e(c)}</th>" for c in cols) + "</tr>")
     for by in rep.claims.values():
         first = next(iter(by.values()))
@@ -275,11 +306,10 @@ def _html(rep: Report, meta: dict, designs: str, pngs: dict, widths: dict) -> st
             if r is None:
                 h.append("<td>-</td>")
                 continue
-            ests = "<br>".join("<span class='est'>" + _e(
-                (f"seed {ts}: " if len(r.estimates) > 1 else "") + _est(e)) + "</span>"
-                for ts, e in r.estimates.items())
-            h.append(f"<td><b class='{VERDICT_CLASS[r.verdict]}'>{_e(r.verdict)}</b><br>"
-                     f"{ests}</td>")
+            v, pooled, seeds = claim_cell(r)
+            ests = "".join(f"<br><small class='est'>{_e(x)}</small>" for x in seeds)
+            h.append(f"<td><b class='{VERDICT_CLASS[v]}'>{_e(v)}</b><br>"
+                     f"<span class='est'>{_e(pooled)}</span>{ests}</td>")
         h.append("</tr>")
     h.append("</table></div><p class='keys'>Claim table as <a href='tables/claims.csv'>CSV"
              "</a>, <a href='tables/claims.tex'>LaTeX</a></p>")

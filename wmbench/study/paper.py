@@ -2,8 +2,10 @@
 
 A study names its experiments (observers, conditions, rollout grids, ranks) once, and
 its *designs*: how many evaluation seeds and which training seeds each claim is tested
-with (the paper's design: one training seed, 10 evaluation seeds; a robust design: three
-training seeds, 100 evaluation seeds). ``stage_units`` turns a study, a design and a
+with (the paper's design: one training seed, 10 evaluation seeds; a robust design: five
+training seeds, 100 evaluation seeds). A design's tables and figures read its first
+training seed; the claims read every one, and a further training seed computes only what
+they read (``claim_units``). ``stage_units`` turns a study, a design and a
 stage into the typed units the planner computes (``wmbench study run``), and the report
 reads exactly those units.
 """
@@ -289,7 +291,9 @@ def stage_units(ctx: StudyContext, stage: str) -> list:
     ksweep = [(st.ksweep_H, None if k == "inf" else int(k)) for k in st.ksweep_k]
     for ts in d.training_seeds:
         primary = ctx.specs(st.obs_primary, ts)
-        if stage == "main":
+        if ts != d.training_seeds[0] and stage in EVAL_STAGES:
+            out += claim_units(ctx, ts, stage)
+        elif stage == "main":
             main = ctx.specs(f"{st.obs_primary},{st.obs_lb}", ts)
             out += requests.replays(main, ctx.conds(st.c_main), S, ep)
             out += requests.closedloops(main, ctx.conds(st.c_main), S, ep)
@@ -328,6 +332,40 @@ def stage_units(ctx: StudyContext, stage: str) -> list:
     return dedupe(out)
 
 
+def claim_units(ctx: StudyContext, ts: int, stage: str) -> list:
+    """The units of ``stage`` that the claims read at training seed ``ts``
+    (wmbench.report.claims): a design's tables and figures read its first training seed
+    only, so a further one computes just these. The claims' rank tables (``rank_specs``
+    with ``claims``: their scores and the closed-loop target over the primary observers
+    and the sweep), closed loop of the primary observers at nominal and of both sides of
+    every long-blackout pair at compound, and the matched-data controls."""
+    from wmbench.runs import requests
+    from wmbench.runs.kinds import get_metric, metric_needs
+
+    st, S, ep = ctx.study, ctx.seed_set, ctx.ep()
+    primary = ctx.specs(st.obs_primary, ts)
+    out: list = []
+    if stage == "main":
+        out += requests.closedloops(primary, ctx.conds("nominal"), S, ep)
+        out += requests.closedloops(ctx.specs([o for p in st.lb_pairs for o in p], ts),
+                                    ctx.conds("compound"), S, ep)
+    elif stage == "extra":
+        out += requests.closedloops(ctx.specs(st.matched_observers(), ts),
+                                    ctx.conds(st.c_matched), S, ep)
+    for spec in rank_specs(st):
+        if not spec.claims:
+            continue
+        for name in dict.fromkeys([*spec.metrics, "closedloop_ct",
+                                   *([spec.compare] if spec.compare else [])]):
+            m = get_metric(name)
+            where = ("modes" if spec.controller is not None
+                     else "rollout" if m.source == "rollout" else "main")
+            if where == stage:
+                out += [n.unit for n in metric_needs(m, primary, ctx.conds(st.c_sweep), S,
+                                                     ctx.ep(spec.controller))]
+    return out
+
+
 # ---------------------------------------------------------------------------- ranks
 def rank_specs(study: Study) -> list[RankSpec]:
     """The rank tables the report reads (and ``study run --stage rank`` makes)."""
@@ -335,8 +373,8 @@ def rank_specs(study: Study) -> list[RankSpec]:
     out = [RankSpec("selection", tuple(st.rank_selection),
                     compare=st.rank_compare[0][1] if st.rank_compare else None,
                     seed_bootstrap=st.seed_bootstrap)]
-    for a, b in st.rank_compare[1:2]:
-        out.append(RankSpec("compare2", (a,), compare=b))
+    for a, b in st.rank_compare[1:2]:  # the significance table only (first training seed)
+        out.append(RankSpec("compare2", (a,), compare=b, claims=False))
     out.append(RankSpec("ksweep", tuple(f"rollout_pos_H{st.ksweep_H}_k{k}" for k in st.ksweep_k),
                         seed_bootstrap=st.seed_bootstrap_rest))
     out.append(RankSpec("grid", tuple(f"rollout_pos_H{h}_k{k}" for h in st.grid_H
@@ -378,10 +416,12 @@ EVAL_STAGES = ("sim", "main", "rollout", "modes", "extra", "proxies")
 
 
 def rank_units(store: Store, ctx: StudyContext) -> list[RankUnit]:
-    """The rank tables of a study at one design: each of ``rank_specs`` at each training
-    seed."""
+    """The rank tables of a study at one design: each of ``rank_specs`` at its first
+    training seed, those the claims read (``RankSpec.claims``) at every further one."""
+    first = ctx.design.training_seeds[0]
     return [rank_unit_of(store, ctx, spec, ts)
-            for ts in ctx.design.training_seeds for spec in rank_specs(ctx.study)]
+            for ts in ctx.design.training_seeds for spec in rank_specs(ctx.study)
+            if spec.claims or ts == first]
 
 
 def run_study(store: Store, study: Study, designs: list[str], stages: list[str],

@@ -34,6 +34,7 @@ class RankSpec:
     controller: str | None = None  # None: the scenario's default
     compare: str | None = None
     seed_bootstrap: int = 0
+    claims: bool = True  # read by the claims, at every training seed (else: the first only)
 
 
 @dataclass(frozen=True)
