@@ -40,6 +40,17 @@ def test_cache_hit_is_said_in_plain_output(tmp_path):
     assert r.exit_code == 0 and "2 cached (cache hit), 0 computed" in r.stderr
 
 
+def test_recovery_time_is_labelled_a_restricted_mean(tmp_path):
+    """Recovery of an outage never recovered is censored at the episode end: the table
+    says its column is a restricted mean (a lower bound), and so does the catalogue."""
+    from wmbench.runs.kinds import get_metric
+
+    r = wm(tmp_path, "closedloop", "-o", "dr", "-c", "nominal", "--seeds", "2")
+    assert r.exit_code == 0 and "recovery: a restricted mean, censored" in " ".join(
+        r.stdout.split())
+    assert "restricted mean" in get_metric("closedloop_recovery").description
+
+
 def test_dry_run_writes_nothing(tmp_path):
     r = wm(tmp_path, "closedloop", "-o", "dr", "-c", "nominal,compound", "--seeds", "2",
            "--dry-run")

@@ -43,6 +43,8 @@ CLOSEDLOOP_COLS = [("ct_rmse_m", "ct RMSE m"), ("ct_max_m", "ct max m"),
                    ("effort_rad2_s2", "effort"), ("pos_rmse_m", "est pos m"),
                    ("head_rmse_rad", "est head rad")]
 REPLAY_COLS = [("pos_rmse_m", "pos RMSE m"), ("head_rmse_rad", "head RMSE rad")]
+RECOVERY_NOTE = ("; recovery: a restricted mean, censored at the episode's end (an outage "
+                 "never recovered counts the time to the end: a lower bound)")
 # More (observer, condition) rows than this: a compact table (one row per observer,
 # each metric's mean over conditions) unless --full.
 COMPACT_ROWS = 30
@@ -94,7 +96,8 @@ def render_summary(res, cols, title: str, as_json: bool, as_csv: bool = False,
                 f"{fmt(r['mean'])}±{fmt(r['ci95'])}" if r["ci95"] is not None else fmt(r["mean"])
                 for r in rows])
     stdout.print(t)
-    stdout.print("mean ± 95% half-width over seeds (Student t: t(0.975, n-1) sd / sqrt(n))",
+    stdout.print("mean ± 95% half-width over seeds (Student t: t(0.975, n-1) sd / sqrt(n))"
+                 + (RECOVERY_NOTE if any(m == "recovery_s" for m, _ in cols) else ""),
                  style="dim")
 
 

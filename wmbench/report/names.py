@@ -96,7 +96,7 @@ _FIXED_METRICS = {
     "closedloop_ctmax": ("closed-loop max cross-track error", "m"),
     "closedloop_diverged": ("closed-loop divergence fraction", ""),
     "closedloop_effort": (r"closed-loop control effort", r"rad$^2$/s$^2$"),
-    "closedloop_recovery": ("closed-loop recovery time", "s"),
+    "closedloop_recovery": ("closed-loop restricted mean recovery time", "s"),
     "closedloop_pos": ("closed-loop estimate position RMSE", "m"),
     "closedloop_head": ("closed-loop estimate heading RMSE", "rad"),
 }

@@ -208,7 +208,10 @@ SCORES: dict[str, Metric] = {m.name: m for m in [
     Metric.per_run("closedloop_effort", "closedloop", "effort_rad2_s2", "rad2/s2",
                    "closed-loop control effort (mean squared omega command)"),
     Metric.per_run("closedloop_recovery", "closedloop", "recovery_s", "s",
-                   "closed-loop recovery time after outages (runs without one are skipped)"),
+                   "closed-loop restricted mean recovery time after outages: an outage "
+                   "not recovered by the episode's end counts the time to the end "
+                   "(censored), so this is a lower bound on the mean; runs without an "
+                   "ended outage are skipped"),
     Metric.per_run("closedloop_pos", "closedloop", "pos_rmse_m", "m",
                    "closed-loop estimate position RMSE"),
     Metric.per_run("closedloop_head", "closedloop", "head_rmse_rad", "rad",
