@@ -388,6 +388,61 @@ def load_zoo(path: str | Path | None = None) -> Zoo:
     return _load_cached(str(p), mtime)
 
 
+# ---------------------------------------------------------------------------- the doc
+# What each ``init`` and ``dtype`` means (wmbench.learned.model.init_params follows these).
+INIT_RULES = {
+    "normal": "GRU: every weight N(0, 1/(H + F)) (H hidden units, F the model's feature "
+              "width), biases zero (the authors')",
+    "uniform": "GRU: every weight and bias U(-1/sqrt(H), 1/sqrt(H)) (PyTorch's GRU default)",
+}
+DTYPE_RULES = {
+    "float64": "float64 (the authors'): training, checkpoints and the online step",
+    "float32": "float32: training, checkpoints and the online step",
+}
+DOC_BEGIN = "<!-- BEGIN generated from configs/models.toml by scripts/models_doc.py -->"
+DOC_END = "<!-- END generated -->"
+
+
+def zoo_markdown(zoo: Zoo, source: str = "configs/models.toml") -> str:
+    """The settings, curricula and groups of a models file as Markdown (docs/learned.md's
+    generated block, between DOC_BEGIN and DOC_END)."""
+    d = zoo.defaults
+    out = [DOC_BEGIN, "", f"Training settings (`{source}`, `[defaults]`; every model "
+           "unless its `[model.*]` table says otherwise):", "",
+           "| setting | value |", "|---|---|",
+           f"| hidden units | {d['hidden']} |",
+           f"| readout init std | {d['readout_std']:g} |",
+           f"| epochs | {d['epochs']} (checkpoint: the best validation epoch of 1..{d['epochs']}) |",
+           f"| batch | {d['batch']} trajectories |",
+           f"| gradient-norm clip | {d['grad_clip']:g}, per model |",
+           f"| Adam learning rate | {d['lr_dr']:g} DR-anchored, {d['lr_ekf']:g} EKF-anchored |",
+           f"| loss | mean of \\|dp\\|^2 + {d['heading_weight']:g} (1 - cos dtheta) |",
+           f"| expert-log timing | {d['timing']} |",
+           f"| arithmetic (`dtype`) | {DTYPE_RULES[d['dtype']]} |",
+           f"| initialization (`init`) | {INIT_RULES[d['init']]}; SSM: as below, whatever "
+           "`init` says |",
+           f"| default curriculum | {d['curriculum']} |", "",
+           "Curricula (`[curriculum.*]`):", "",
+           "| curriculum | suffix | train | val | extra outage | draw | description |",
+           "|---|---|---:|---:|---|---|---|"]
+    for c in zoo.curricula.values():
+        if c.extra_fraction > 0:
+            ln = (f"length {c.extra_len[0]}-{c.extra_len[1]}" if c.extra_len
+                  else "length from {" + ", ".join(map(str, c.extra_choices or ())) + "}")
+            rule = (f"each trajectory w.p. {c.extra_fraction:g}" if c.carve == "bernoulli"
+                    else f"round({c.extra_fraction:g} N) trajectories")
+            extra = f"{rule}, {ln}"
+        else:
+            extra = "none"
+        out.append(f"| {c.name} | {'+' + c.suffix if c.suffix else '(none)'} | {c.n_train} | "
+                   f"{c.n_val} | {extra} | {c.draw} | {c.description} |")
+    out += ["", "Groups (`[group]`; usable in `train --zoo` and, for the default models file, "
+            "in `--observers`):", "", "| group | models | members |", "|---|---:|---|"]
+    for g, members in zoo.groups.items():
+        out.append(f"| `{g}` | {len(zoo.resolve(g))} | {', '.join(members)} |")
+    return "\n".join([*out, "", DOC_END])
+
+
 # ---------------------------------------------------------------------------- identity
 def checkpoint_config(entry: ModelEntry) -> dict[str, Any]:
     """What a checkpoint's key hashes (with its datasets' keys): network, optimizer, seed,
