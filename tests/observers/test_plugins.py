@@ -73,6 +73,100 @@ def test_edited_plugin_recomputes_identical_is_a_cache_hit(tmp_path):
     assert json.loads(r6.stdout)["artifacts"][0]["key"] not in (a1["key"], a4["key"])
 
 
+SCALED_EKF = '''
+from wmbench.observers.analytic import EKF
+
+
+class ScaledEKF(EKF):
+    """The EKF with its measurement noise scaled."""
+{version}
+    def __init__(self, r_scale=2.0):
+        self.r_scale = r_scale
+
+    def init(self, pose0, ctx):
+        state = super().init(pose0, ctx)
+        return {{**state, "R": state["R"] * self.r_scale{power}}}
+'''
+
+
+def _dry_status(tmp_path, store, args):
+    r = cli(tmp_path, store, *args, "--dry-run", "--json")
+    assert r.returncode == 0, r.stderr
+    (step,) = [a for a in json.loads(r.stdout)["artifacts"] if a["kind"] == "closedloop"]
+    return step["status"], step.get("reason")
+
+
+@pytest.mark.parametrize("version", ["", "    version = 2  # copied from docs/observers.md\n"])
+def test_edited_subclass_of_a_builtin_is_stale_whatever_version_says(tmp_path, version):
+    """ScaledEKF(EKF) inherits EKF.version = 2 (or declares one): editing its code must
+    still change its key (the issue's stale cache hit)."""
+    store = tmp_path / "store"
+    (tmp_path / "scaled.py").write_text(SCALED_EKF.format(version=version, power="**2"))
+    args = ["closedloop", "-o", "scaled:ScaledEKF", "-c", "nominal", "--seeds", "2"]
+    r = cli(tmp_path, store, *args, "--json")
+    assert r.returncode == 0, r.stderr
+    key = json.loads(r.stdout)["artifacts"][0]["key"]
+    assert _dry_status(tmp_path, store, args) == ("cached", "")
+    (tmp_path / "scaled.py").write_text(SCALED_EKF.format(version=version, power="**3"))
+    assert _dry_status(tmp_path, store, args) == ("stale", "code changed")
+    r = cli(tmp_path, store, *args, "--json")
+    a = json.loads(r.stdout)["artifacts"][0]
+    assert a["status"] == "computed" and a["key"] != key
+
+
+def test_edited_base_class_outside_wmbench_is_stale(tmp_path):
+    """The fingerprint covers the source of every class inherited from outside wmbench:
+    an edit to the user's own base class (another module) changes the subclass's key."""
+    store = tmp_path / "store"
+    (tmp_path / "mybase.py").write_text(SCALED.replace("class Scaled", "class Base")
+                                        .replace("SCALE *", "0.5 *"))
+    (tmp_path / "mysub.py").write_text("from mybase import Base\n\n\nclass Sub(Base):\n"
+                                       "    version = 1\n")
+    args = ["closedloop", "-o", "mysub:Sub", "-c", "nominal", "--seeds", "2"]
+    assert cli(tmp_path, store, *args, "--quiet").returncode == 0
+    assert _dry_status(tmp_path, store, args) == ("cached", "")
+    (tmp_path / "mybase.py").write_text((tmp_path / "mybase.py").read_text()
+                                        .replace("0.5 *", "0.75 *"))
+    assert _dry_status(tmp_path, store, args) == ("stale", "code changed")
+
+
+def test_builtin_identities_are_their_versions_exactly():
+    """wmbench's own observers keep the identity every stored key hashes: their version,
+    nothing else (no source hash that would change every paper artifact's key)."""
+    from wmbench.observers import analytic, registry
+
+    dr, ekf = registry.resolve("dr,ekf")
+    assert dr.version == {"version": analytic.DeadReckoning.version} == {"version": 1}
+    assert ekf.version == {"version": analytic.EKF.version} == {"version": 2}
+    assert dr.identity() == {"name": "dr", "entry": "wmbench.observers.analytic:DeadReckoning",
+                             "kwargs": {}, "version": {"version": 1}}
+    assert (dr.id, ekf.id) == ("b6520e39103f", "a94fd92f6f09")
+    # a subclass of one inherits its version but not its identity
+    sub = type("Sub", (analytic.EKF,), {"__module__": __name__})
+    v = registry.code_version(sub)
+    assert v["wmbench_bases"] == {"wmbench.observers.analytic:EKF": 2}
+    assert "source_sha256" in v and v["version"] == 2
+
+
+def test_declared_version_and_fingerprint_add_to_the_source_hash(tmp_path, monkeypatch):
+    from wmbench.observers import registry
+
+    (tmp_path / "declared.py").write_text(textwrap.dedent('''
+        class A:
+            version = 7
+
+            @staticmethod
+            def fingerprint():
+                return "weights-abc"
+    '''))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import declared
+
+    v = registry.code_version(declared.A)
+    assert v["version"] == 7 and v["fingerprint"] == "weights-abc"
+    assert v["module"] == "declared" and len(v["source_sha256"]) == 16
+
+
 BAD = {
     "wrong_shape": ("return state, state['pose'][:1]", "shape (1, 3); expected (2, 3)"),
     "nan": ("return state, state['pose'] * np.nan", "non-finite poses"),

@@ -16,9 +16,10 @@ A name resolves, in this order, to
 Resolving a name never touches the artifact store: whether a learned model's
 checkpoint exists is the planner's business (``wmbench.runs.plan``). A spec's
 ``identity()`` covers everything that can change the observer's numbers: entry
-point, keyword arguments, a code fingerprint (the class's ``version`` or
-``fingerprint()``, else a hash of its defining module's source) and, for learned
-models, the weights hash the planner binds.
+point, keyword arguments, a code fingerprint (``code_version``: for wmbench's own
+classes their ``version``; for any other class the source of its module and of every
+module it inherits from outside wmbench, plus its ``version`` and ``fingerprint()``
+where it declares them) and, for learned models, the weights hash the planner binds.
 """
 
 from __future__ import annotations
@@ -138,26 +139,104 @@ def _first_line(e: BaseException) -> str:
     return s.splitlines()[0][:200] if s else "(no message)"
 
 
+def _is_wmbench(obj: Any) -> bool:
+    mod = getattr(obj, "__module__", None) or ""
+    return mod == "wmbench" or mod.startswith("wmbench.")
+
+
+def _inherited_code(obj: Any) -> list[Any]:
+    """The object and, for a class, every class it inherits from, in MRO order."""
+    return list(inspect.getmro(obj)) if inspect.isclass(obj) else [obj]
+
+
+def _is_stdlib(mod: str) -> bool:
+    return mod.partition(".")[0] in sys.stdlib_module_names or mod == "builtins"
+
+
 def code_version(obj: Any) -> dict[str, Any]:
-    """The code fingerprint of a class or factory: ``version``, ``fingerprint()`` or source."""
+    """The code fingerprint of a class or factory (what artifact keys hash as its code).
+
+    wmbench's own classes (``dr``, ``ekf``) keep the identity they always had: their
+    declared ``version`` (``{"version": N}``, in every stored key), else ``fingerprint()``,
+    else their module's source hash. Anything else: a hash of the source file of every
+    module that defines it or a class it inherits from outside wmbench and the standard
+    library (``source_sha256``: an edit anywhere there changes it), the versions of the
+    wmbench classes it inherits (``wmbench_bases``) and, when it has them, its
+    ``version`` and the value of its ``fingerprint()``: a declared version adds to the
+    key, it never replaces the source hash."""
+    if _is_wmbench(obj):
+        v = _version(obj)
+        if v is not None:
+            return {"version": v}
+        fp = _fingerprint(obj)
+        return {"fingerprint": fp} if fp is not None else _source_identity([obj])
+    chain = _inherited_code(obj)
+    out = _source_identity([c for c in chain if not _is_wmbench(c)])
+    bases = {f"{c.__module__}:{c.__qualname__}": c.__dict__["version"]
+             for c in chain[1:] if _is_wmbench(c) and _version(c) is not None
+             and "version" in c.__dict__}
+    if bases:
+        out["wmbench_bases"] = bases
+    v, fp = _version(obj), _fingerprint(obj)
+    if v is not None:
+        out["version"] = v
+    if fp is not None:
+        out["fingerprint"] = fp
+    return out
+
+
+def _version(obj: Any) -> str | int | None:
     v = getattr(obj, "version", None)
-    if isinstance(v, (str, int)) and not isinstance(v, bool):
-        return {"version": v}
+    return v if isinstance(v, (str, int)) and not isinstance(v, bool) else None
+
+
+def _fingerprint(obj: Any) -> str | None:
     fp = getattr(obj, "fingerprint", None)
-    if callable(fp):
-        try:
-            return {"fingerprint": str(fp())}
-        except Exception as e:
-            raise WmbenchError(f"observer {getattr(obj, '__name__', obj)!r}: fingerprint() "
-                               f"raised {type(e).__name__}: {_first_line(e)}") from None
+    if not callable(fp):
+        return None
     try:
-        src = inspect.getsourcefile(obj) or inspect.getfile(obj)
-        with open(src, "rb") as f:
-            digest = hashlib.sha256(f.read()).hexdigest()[:16]
-        return {"source_sha256": digest, "module": getattr(obj, "__module__", "")}
-    except (TypeError, OSError):
-        return {"module": getattr(obj, "__module__", ""), "qualname":
-                getattr(obj, "__qualname__", repr(obj))}
+        return str(fp())
+    except Exception as e:
+        raise WmbenchError(f"observer {getattr(obj, '__name__', obj)!r}: fingerprint() "
+                           f"raised {type(e).__name__}: {_first_line(e)}") from None
+
+
+def _source_identity(objs: list[Any]) -> dict[str, Any]:
+    """``source_sha256`` over the source files of the modules defining ``objs`` (each file
+    once, in order; one file: the hash of that file, as before inheritance was covered),
+    and ``module``, the first one's module; without a readable file, module and qualname."""
+    files: list[str] = []
+    for o in objs:
+        mod = getattr(o, "__module__", "") or ""
+        if o is not objs[0] and _is_stdlib(mod):
+            continue
+        try:
+            src = inspect.getsourcefile(o) or inspect.getfile(o)
+        except (TypeError, OSError):
+            src = None
+        if src is None:
+            if o is objs[0]:
+                return {"module": mod, "qualname": getattr(o, "__qualname__", repr(o))}
+            continue
+        if src not in files:
+            files.append(src)
+    first = objs[0] if objs else None
+    try:
+        digests = [_file_sha256(f) for f in files]
+    except OSError:
+        return {"module": getattr(first, "__module__", ""),
+                "qualname": getattr(first, "__qualname__", repr(first))}
+    if not digests:
+        return {"module": getattr(first, "__module__", ""),
+                "qualname": getattr(first, "__qualname__", repr(first))}
+    digest = digests[0] if len(digests) == 1 else hashlib.sha256(
+        "|".join(digests).encode()).hexdigest()[:16]
+    return {"source_sha256": digest, "module": getattr(first, "__module__", "")}
+
+
+def _file_sha256(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:16]
 
 
 _CALL = re.compile(r"^(?P<head>[^()]+?)\s*(?:\((?P<args>.*)\))?\s*$", re.S)

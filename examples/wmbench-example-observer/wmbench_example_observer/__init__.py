@@ -9,7 +9,7 @@ from wmbench.sim.geometry import unicycle_step, wrap
 class TinyTorchObserver:
     """DR + r(h), h a GRU over the odometry; keyword arguments: hidden, gain, seed."""
 
-    version = 1  # bump when the numbers could change (part of every artifact key)
+    version = 1  # optional: added to the key, beside the hash of this file's source
 
     def __init__(self, hidden: int = 8, gain: float = 0.05, seed: int = 0):
         g = torch.Generator().manual_seed(seed)
