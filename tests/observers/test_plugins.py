@@ -285,3 +285,63 @@ def test_wmbench_testing_is_the_plugin_authors_import():
     from wmbench.observers import registry
 
     public.check_observer(registry.resolve("dr")[0].make())
+
+
+MUTATES_INPUT = '''
+import numpy as np
+
+class Writes:
+    def init(self, pose0, ctx):
+        return {{"pose": np.array(pose0, dtype=float)}}
+
+    def step(self, state, u_odo, z, mask):
+        {body}
+        pose = state["pose"] + 0.0
+        return {{"pose": pose}}, pose
+'''
+
+
+@pytest.mark.parametrize("name,body", [("u_odo", "u_odo[:, 0] *= 2.0"),
+                                       ("z", "z[..., 0] += 1.0"),
+                                       ("mask", "mask[:] = False")])
+def test_no_mutation_covers_every_input_array(tmp_path, monkeypatch, name, body):
+    (tmp_path / f"writes_{name}.py").write_text(MUTATES_INPUT.format(body=body))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r = wm(tmp_path / "s", "check", f"writes_{name}:Writes", "--json")
+    assert r.exit_code == 1, r.output
+    res = {c["check"]: c for c in json.loads(r.stdout)[f"writes_{name}:Writes"]}
+    assert res["no_mutation"]["status"] == "FAIL"
+    assert f"mutated its input {name}" in res["no_mutation"]["message"]
+    assert all(c["ok"] for k, c in res.items() if k != "no_mutation")
+
+
+def test_check_shows_skipped_checks_as_skipped_and_takes_several_arguments(tmp_path,
+                                                                           monkeypatch):
+    (tmp_path / "noshape.py").write_text(textwrap.dedent('''
+        import numpy as np
+
+        class NoShape:
+            def init(self, pose0, ctx):
+                return {"pose": np.array(pose0, dtype=float)}
+
+            def step(self, state, u_odo, z, mask):
+                return state, state["pose"][:, :2]
+    '''))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r = wm(tmp_path / "s", "check", "dr", "noshape:NoShape", "--json")  # two arguments
+    assert r.exit_code == 1, r.output
+    res = json.loads(r.stdout)
+    assert list(res) == ["dr", "noshape:NoShape"]
+    status = {c["check"]: c["status"] for c in res["noshape:NoShape"]}
+    assert status["state"] == "ok" and status["shapes"] == "FAIL"
+    later = ["finite", "no_mutation", "deterministic", "batch_invariance", "fork"]
+    assert [status[c] for c in later] == ["skipped"] * 5
+    skipped = [c for c in res["noshape:NoShape"] if c["status"] == "skipped"]
+    assert all(c["message"] == "not run: shapes failed first" for c in skipped)
+    r = wm(tmp_path / "s", "check", "noshape:NoShape")
+    lines = {ln.split("│")[2].strip(): ln for ln in r.stdout.splitlines() if "│" in ln
+             and ln.count("│") >= 4}
+    assert "skipped" in lines["fork"] and "FAIL" not in lines["fork"]
+    assert "FAIL" in lines["shapes"]

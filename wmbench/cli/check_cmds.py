@@ -22,12 +22,13 @@ from wmbench.cli.common import (
 
 
 @cli_command
-def check(observers: Annotated[str, typer.Argument(
-        help="Observer names, groups or module:Class(key=value), comma-separated.",
-        autocompletion=complete_observers)],
+def check(observers: Annotated[list[str], typer.Argument(
+        help="Observer names, groups or module:Class(key=value): comma-separated, or as "
+        "several arguments.", autocompletion=complete_observers)],
         json: Json = False, csv: Csv = False) -> None:
-    """Run the conformance checks on observers (shapes, finiteness, no mutation, determinism,
-    batch invariance, forks). Exit code 1 when a check fails."""
+    """Run the conformance checks on observers (shapes, finiteness, no mutation of the state,
+    u_odo, z or mask, determinism, batch invariance, forks). Exit code 1 when a check fails;
+    a check that could not run because an earlier one failed is shown as skipped."""
     from rich.table import Table
 
     from wmbench.observers import registry
@@ -38,7 +39,7 @@ def check(observers: Annotated[str, typer.Argument(
     one_output(json=json, csv=csv)
     store = get_store()
     out = {}
-    for spec in registry.resolve(observers):
+    for spec in registry.resolve(",".join(observers)):
         params = None
         if spec.model is not None:
             ck = CheckpointUnit(spec.model)
@@ -48,12 +49,13 @@ def check(observers: Annotated[str, typer.Argument(
                 raise WmbenchError(f"no checkpoint for {spec.name}; run `{ck.command()}` first")
             params = _params(store, spec)
         out[spec.name] = run_checks(spec.make(params))
-    failed = any(not r.ok for rs in out.values() for r in rs)
+    failed = any(r.status == "FAIL" for rs in out.values() for r in rs)
     if json:  # keyed by observer name: no "store" key mixed in
-        emit_json({name: [{"check": r.name, "ok": r.ok, "message": r.message} for r in rs]
+        emit_json({name: [{"check": r.name, "ok": r.ok, "status": r.status,
+                           "message": r.message} for r in rs]
                    for name, rs in out.items()}, with_store=False)
     elif csv:
-        emit_records_csv([{"observer": name, "check": r.name, "ok": r.ok,
+        emit_records_csv([{"observer": name, "check": r.name, "ok": r.ok, "status": r.status,
                            "message": r.message} for name, rs in out.items() for r in rs])
     else:
         t = Table(title="observer conformance", title_justify="left")
@@ -61,11 +63,13 @@ def check(observers: Annotated[str, typer.Argument(
             t.add_column(c)
         for name, rs in out.items():
             for r in rs:
-                t.add_row(escape(name), r.name, "[green]ok[/]" if r.ok else "[red]FAIL[/]",
-                          escape(r.message))
+                t.add_row(escape(name), r.name, _STATUS[r.status], escape(r.message))
         stdout.print(t)
     if failed:
         raise typer.Exit(1)
+
+
+_STATUS = {"ok": "[green]ok[/]", "FAIL": "[red]FAIL[/]", "skipped": "[dim]skipped[/]"}
 
 
 def register(app: typer.Typer) -> None:

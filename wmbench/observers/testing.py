@@ -6,7 +6,8 @@ named checks, each with an actionable message (Gymnasium's env checker habit):
 * ``state``: ``init`` returns a non-empty dict of arrays, batch axis first;
 * ``shapes``: ``step`` returns (state, pose) with pose (B, 3) floats;
 * ``finite``: every pose is finite and its heading wrapped to (-pi, pi];
-* ``no_mutation``: ``step`` leaves its input state untouched;
+* ``no_mutation``: ``step`` leaves its inputs untouched: the state and the arrays
+  ``u_odo``, ``z`` and ``mask``;
 * ``deterministic``: the same inputs give the same outputs;
 * ``batch_invariance``: a run's outputs do not depend on the other runs in its batch;
 * ``fork``: a forked state (``take_state``) runs on like its parent without disturbing it.
@@ -43,9 +44,18 @@ CHECKS = ("state", "shapes", "finite", "no_mutation", "deterministic", "batch_in
 
 @dataclass(frozen=True)
 class CheckResult:
+    """One check: ``ok`` (passed), else failed or, with ``skipped``, not run (an earlier
+    check failed, so this one could not be judged; it is not a failure of its own)."""
+
     name: str
     ok: bool
     message: str = ""
+    skipped: bool = False
+
+    @property
+    def status(self) -> str:
+        """'ok', 'FAIL' or 'skipped'."""
+        return "ok" if self.ok else "skipped" if self.skipped else "FAIL"
 
 
 def _log(n_runs: int = 4, n_steps: int = 40, scenario: Scenario | None = None
@@ -122,7 +132,16 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
     def no_mutation():
         st = obs.init(log.states[:, 0].copy(), ctx)
         frozen = {k: v.copy() for k, v in st.items()}
-        _run(obs, st, log, idx, 0, 5)
+        for k in range(5):
+            inputs = {"u_odo": log.u_odo[:, k].copy(), "z": log.z[:, k].copy(),
+                      "mask": log.mask[:, k].copy()}
+            before = {n: a.copy() for n, a in inputs.items()}
+            new, _ = obs.step(st if k == 0 else new, inputs["u_odo"], inputs["z"],
+                              inputs["mask"])
+            for n, a in inputs.items():
+                if not np.array_equal(a, before[n]):
+                    return (f"step mutated its input {n} at step {k}: copy it before "
+                            "writing to it")
         for k, v in st.items():
             if not np.array_equal(v, frozen[k]):
                 return f"step mutated its input state[{k!r}]: return a new dict, copy arrays"
@@ -159,12 +178,15 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
     steps = [("state", state), ("shapes", shapes), ("finite", finite),
              ("no_mutation", no_mutation), ("deterministic", deterministic),
              ("batch_invariance", batch_invariance), ("fork", fork)]
-    ok = True
+    ok, failed = True, ""
     for name, fn in steps:
         if not ok:
-            results.append(CheckResult(name, False, "skipped: an earlier check failed"))
+            results.append(CheckResult(name, False, f"not run: {failed} failed first",
+                                       skipped=True))
             continue
-        ok = check(name, fn) or name not in ("state", "shapes", "finite")
+        passed = check(name, fn)
+        ok = passed or name not in ("state", "shapes", "finite")
+        failed = failed if passed else name
     return results
 
 
@@ -172,5 +194,5 @@ def check_observer(obs: Observer, atol: float = 1e-9, scenario: Scenario | None 
                    ) -> None:
     """Raise AssertionError with the first failed check's name and message."""
     for r in run_checks(obs, atol, scenario):
-        if not r.ok:
+        if not r.ok and not r.skipped:
             raise AssertionError(f"{r.name}: {r.message}")
