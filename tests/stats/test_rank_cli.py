@@ -12,6 +12,7 @@ from scipy.stats import spearmanr
 from typer.testing import CliRunner
 
 from wmbench.cli import app
+from wmbench.stats.intervals import INTERVAL_LABEL
 
 runner = CliRunner()
 SCOPE = ["--observers", "dr,ekf", "--conditions", "dropout_len=34,sig_r=0.5", "--seeds", "3"]
@@ -88,8 +89,8 @@ def test_table_csv_per_condition_and_seed_bootstrap(store):
     r = wm(store, "rank", *SCOPE, "-m", "replay_pos,replay_head", "--per-condition",
            "--seed-bootstrap", "30", "--compare", "replay_head", "--boot", "100", "--perm", "100")
     assert r.exit_code == 0, r.output
-    for text in ("rank agreement", "selection regret", "replay_head", "per condition",
-                 "dropout_len=34", "oracle", "30 seed resamples"):
+    for text in ("agreement with", "regret mean", "replay_head", "per condition",
+                 "dropout_len=34", "oracle", f"{INTERVAL_LABEL} (30 resamples"):
         assert text in r.stdout
     r = wm(store, "rank", *SCOPE, "-m", "replay_pos", "--csv")
     rows = list(csv.DictReader(io.StringIO(r.stdout)))

@@ -17,7 +17,6 @@ from wmbench.cli.common import (
     escape,
     get_store,
     one_output,
-    stdout,
 )
 
 
@@ -29,8 +28,6 @@ def check(observers: Annotated[list[str], typer.Argument(
     """Run the conformance checks on observers (shapes, finiteness, no mutation of the state,
     u_odo, z or mask, determinism, batch invariance, forks). Exit code 1 when a check fails;
     a check that could not run because an earlier one failed is shown as skipped."""
-    from rich.table import Table
-
     from wmbench.observers import registry
     from wmbench.observers.testing import run_checks
     from wmbench.runs.kinds.learned import CheckpointUnit
@@ -58,13 +55,13 @@ def check(observers: Annotated[list[str], typer.Argument(
         emit_records_csv([{"observer": name, "check": r.name, "ok": r.ok, "status": r.status,
                            "message": r.message} for name, rs in out.items() for r in rs])
     else:
-        t = Table(title="observer conformance", title_justify="left")
-        for c in ("observer", "check", "result", "message"):
-            t.add_column(c)
-        for name, rs in out.items():
-            for r in rs:
-                t.add_row(escape(name), r.name, _STATUS[r.status], escape(r.message))
-        stdout.print(t)
+        from wmbench.cli.fit import Column, print_fitted
+
+        print_fitted("observer conformance", [
+            Column("observer", "left", key=True), Column("check", "left", key=True),
+            Column("result", "left"), Column("message", "left", wrap=True)],
+            [[escape(name), r.name, _STATUS[r.status], escape(r.message)]
+             for name, rs in out.items() for r in rs])
     if failed:
         raise typer.Exit(1)
 

@@ -21,7 +21,6 @@ from wmbench.vocabulary import CONTROLLERS, MODES, TIMINGS
 
 if TYPE_CHECKING:
     from rich.console import Console
-    from rich.table import Table
 
 
 def _console(stderr: bool = False) -> Console:
@@ -481,21 +480,23 @@ STYLE = {"cached": "green", "computed": "cyan", "missing": "yellow", "stale": "y
          "damaged": "red", "forced": "magenta", "blocked": "red", "failed": "red"}
 
 
-def status_table(rows: list[tuple[Any, str, str]], title: str = "artifacts") -> Table:
-    """rows: (unit, status, reason)."""
-    from rich.table import Table
+def print_status_table(rows: list[tuple[Any, str, str]], title: str = "artifacts") -> None:
+    """rows: (unit, status, reason); fitted to the terminal (wmbench.cli.fit: labels and
+    reasons wrap, keys are never cut)."""
+    from wmbench.cli.fit import Column, print_fitted
 
-    t = Table(title=escape(title), title_justify="left", show_edge=False)
-    for c in ("kind", "unit", "key", "status"):
-        t.add_column(c)
-    if any(r for _, _, r in rows):
-        t.add_column("why")
+    why = any(r for _, _, r in rows)
+    columns = [Column("kind", "left", key=True), Column("unit", "left", key=True, wrap=True),
+               Column("key", "left", key=True), Column("status", "left")]
+    if why:
+        columns.append(Column("why", "left", wrap=True))
+    out = []
     for u, status, reason in rows:
         cells = [u.kind, escape(u.label), u.key, f"[{STYLE.get(status, '')}]{status}[/]"]
-        if any(r for _, _, r in rows):
+        if why:
             cells.append(escape(reason))
-        t.add_row(*cells)
-    return t
+        out.append(cells)
+    print_fitted(escape(title), columns, out, show_edge=False)
 
 
 def report_statuses(res, quiet: bool) -> None:
@@ -519,8 +520,7 @@ def print_plan(pl, as_json: bool, quiet: bool = False) -> None:
         return
     if quiet:
         return
-    stdout.print(status_table([(s.unit, s.shown, s.reason) for s in steps],
-                              "dry run: nothing computed"))
+    print_status_table([(s.unit, s.shown, s.reason) for s in steps], "dry run: nothing computed")
     todo = sum(s.status not in ("cached", "blocked") for s in steps)
     blocked = sum(s.status == "blocked" for s in steps)
     stdout.print(f"{todo} unit(s) would be computed, {len(steps) - todo - blocked} are cached"

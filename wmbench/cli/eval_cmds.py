@@ -30,10 +30,10 @@ from wmbench.cli.common import (
     one_output,
     parse_seeds,
     print_plan,
+    print_status_table,
     report_statuses,
     run_kwargs,
     seeds_title,
-    status_table,
     statuses_json,
     stdout,
 )
@@ -60,8 +60,6 @@ def configs_json(conditions_file, ep) -> dict:
 
 def render_summary(res, cols, title: str, as_json: bool, as_csv: bool = False,
                    full: bool = False, configs: dict | None = None) -> None:
-    from rich.table import Table
-
     table = res.summary.to_pylist() if res.summary is not None else []
     if as_json:
         out = {"artifacts": statuses_json(res), "summary": table}
@@ -75,39 +73,35 @@ def render_summary(res, cols, title: str, as_json: bool, as_csv: bool = False,
     conditions = list(dict.fromkeys(u.condition.name for u in res.units))
     if not full and len(conditions) > 1 and len(observers) * len(conditions) > COMPACT_ROWS:
         return _compact(cell, cols, observers, conditions, title)
-    t = Table(title=escape(title), title_justify="left")
+    from wmbench.cli.fit import Column, Pair, print_fitted
+
     # never cut a name: a model evaluated outside its training scenario is told apart
-    # only by its ~SCENARIO suffix
-    t.add_column("observer", min_width=max(map(len, observers), default=0), overflow="fold")
-    t.add_column("condition")
-    t.add_column("n", justify="right")
-    for _, label in cols:
-        t.add_column(label, justify="right")
+    # only by its ~SCENARIO suffix (wmbench.cli.fit stacks the table rather than cut it)
+    columns = [Column("observer", "left", key=True), Column("condition", "left", key=True),
+               Column("n"), *[Column(label) for _, label in cols]]
+    out = []
     for o in observers:
         for c in conditions:
             rows = [cell.get((o, c, m)) for m, _ in cols]
             if not any(rows):
                 continue
             n = next(r["n"] for r in rows if r)
-            t.add_row(escape(o), escape(c), str(n), *[
+            out.append([escape(o), escape(c), str(n), *[
                 "-" if r is None or r["mean"] is None else
-                f"{fmt(r['mean'])}±{fmt(r['ci95'])}" if r["ci95"] is not None else fmt(r["mean"])
-                for r in rows])
-    stdout.print(t)
+                Pair(fmt(r["mean"]), f"±{fmt(r['ci95'])}") if r["ci95"] is not None
+                else fmt(r["mean"]) for r in rows]])
+    print_fitted(escape(title), columns, out)
     stdout.print("mean ± 95% half-width over seeds (Student t: t(0.975, n-1) sd / sqrt(n))",
                  style="dim")
 
 
 def _compact(cell, cols, observers, conditions, title: str) -> None:
     """One row per observer: each metric's mean over the conditions (of its seed means)."""
-    from rich.table import Table
+    from wmbench.cli.fit import Column, print_fitted
 
-    t = Table(title=escape(f"{title}: mean over {len(conditions)} conditions"),
-              title_justify="left")
-    t.add_column("observer", min_width=max(map(len, observers), default=0), overflow="fold")
-    t.add_column("conditions", justify="right")
-    for _, label in cols:
-        t.add_column(label, justify="right")
+    columns = [Column("observer", "left", key=True), Column("conditions"),
+               *[Column(label) for _, label in cols]]
+    out = []
     for o in observers:
         vals = []
         n_cond = 0
@@ -116,8 +110,8 @@ def _compact(cell, cols, observers, conditions, title: str) -> None:
                  if (o, c, m) in cell and cell[(o, c, m)]["mean"] is not None]
             n_cond = max(n_cond, len(v))
             vals.append(fmt(sum(v) / len(v)) if v else "-")
-        t.add_row(escape(o), str(n_cond), *vals)
-    stdout.print(t)
+        out.append([escape(o), str(n_cond), *vals])
+    print_fitted(escape(f"{title}: mean over {len(conditions)} conditions"), columns, out)
     stdout.print(f"each cell: the mean over conditions of the per-condition mean over seeds; "
                  f"--full for the {len(observers) * len(conditions)}-row per-condition table "
                  "(with 95% half-widths), --json or --csv for every number", style="dim")
@@ -145,8 +139,8 @@ def simulate(conditions: Conditions = "nominal", seeds: Seeds = "10",
     if csv:
         return emit_records_csv(statuses_json(res), ("kind", "unit", "key", "status"))
     if not quiet:
-        stdout.print(status_table([(u, s, "") for u, s in zip(res.units, res.status,
-                                                                strict=True)], "trajectories"))
+        print_status_table([(u, s, "") for u, s in zip(res.units, res.status, strict=True)],
+                           "trajectories")
     report_statuses(res, quiet)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import asdict
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -21,6 +21,7 @@ from wmbench.cli.common import (
     Timing,
     cli_command,
     emit_json,
+    escape,
     fmt,
     get_budget,
     get_executor,
@@ -30,9 +31,7 @@ from wmbench.cli.common import (
     stdout,
 )
 from wmbench.cli.rank_cmds import Controller
-
-if TYPE_CHECKING:
-    from rich.table import Table
+from wmbench.stats.intervals import INTERVAL_LABEL
 
 MetricOpt = Annotated[list[str] | None, typer.Option(
     "--metric", "-m", help="Offline score(s) to compare; repeat or comma-separate (default: "
@@ -47,15 +46,31 @@ def _cols() -> list[tuple[str, str, int]]:
     return [(s.name, s.label, s.digits) for s in statistics.TABLE.values() if s.leaderboard]
 
 
-def _est(e, digits: int, interval: bool = True) -> str:
+def _pair(e, stat: str | None = None, digits: int | None = None):
+    """An estimate as a table cell: the value and its interval (``[lo, hi]``) as a
+    :class:`~wmbench.cli.fit.Pair`; a statistic's digits and bounds from the table of
+    statistics (a count's interval in whole counts), else ``digits``."""
+    from wmbench.cli.fit import Pair
+    from wmbench.stats import statistics
+
     if e is None or e.value is None:
         return "-"
-    v = f"{e.value:.{digits}f}" if digits else f"{e.value:g}"
-    if interval and e.lo is not None:
-        lo = f"{e.lo:.{digits}f}" if digits else f"{e.lo:g}"
-        hi = f"{e.hi:.{digits}f}" if digits else f"{e.hi:g}"
-        v += f"\n{lo} – {hi}"
-    return v
+    st = statistics.get(stat) if stat is not None and digits is None else None
+    if st is not None:
+        value = st.fmt(e.value)
+        lo, hi = st.fmt_bounds(e.lo, e.hi)
+    else:
+        d = 3 if digits is None else digits
+        value, lo, hi = (fmt(v, d) for v in (e.value, e.lo, e.hi))
+    if e.lo is None:
+        return value
+    return Pair(value, f"[{lo}, {hi}]", " ")
+
+
+def _est(e, digits: int, interval: bool = True) -> str:
+    """An estimate as one line of text: ``value [lo, hi]``."""
+    p = _pair(e, digits=digits)
+    return p if isinstance(p, str) else p.text(False) if interval else p.value
 
 
 def _digits(stat: str) -> int:
@@ -64,61 +79,57 @@ def _digits(stat: str) -> int:
     return statistics.get(stat).digits
 
 
-def _leaderboard(res, title: str) -> Table:
+def _print_leaderboard(res, title: str) -> None:
     from rich import box
-    from rich.table import Table
+
+    from wmbench.cli.fit import Column, print_fitted
 
     opts = res.options
-    t = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
-              pad_edge=False)
-    t.add_column("#", justify="right")
-    t.add_column("score", no_wrap=True)
-    for _, label, _ in _cols():
-        t.add_column(label, justify="right", no_wrap=True)
     crit = opts.criterion
+    columns = [Column("#"), Column("score", "left", key=True),
+               *[Column(label.replace("\n", " ")) for _, label, _ in _cols()]]
     if opts.baseline:
-        t.add_column(f"Δ {crit}\nvs {opts.baseline}", justify="right", no_wrap=True)
-        t.add_column("P(better)", justify="right", no_wrap=True)
+        columns += [Column(f"Δ {crit} vs {opts.baseline}"), Column("P(better)")]
     if res.heldout is not None:
-        t.add_column("held out\nchosen", justify="right", no_wrap=True)
-        t.add_column(f"held-out\n{crit}", justify="right", no_wrap=True)
+        columns += [Column("held out chosen"), Column(f"held-out {crit}")]
+    rows = []
     for r in res.rows():
-        cells = [str(r.place), r.score]
-        cells += [_est(getattr(r, s), d) for s, _, d in _cols()]
+        cells: list = [str(r.place), escape(r.score)]
+        cells += [_pair(getattr(r, s), s) for s, _, _ in _cols()]
         if opts.baseline:
-            cells += [_est(r.vs_baseline, _digits(crit)) if r.score != opts.baseline else "-",
-                      fmt(r.p_better, 2) if r.score != opts.baseline else "-"]
+            cells += [_pair(r.vs_baseline, digits=_digits(crit)) if r.score != opts.baseline
+                      else "-", fmt(r.p_better, 2) if r.score != opts.baseline else "-"]
         if res.heldout is not None:
-            cells += [f"{100 * r.chosen_share:.0f}%", _est(r.heldout, _digits(crit))]
-        t.add_row(*cells)
-    return t
+            cells += [f"{100 * r.chosen_share:.0f}%", _pair(r.heldout, digits=_digits(crit))]
+        rows.append(cells)
+    print_fitted(escape(title), columns, rows, box=box.SIMPLE_HEAD, collapse_padding=True,
+                 pad_edge=False)
 
 
-def _heldout_table(res) -> Table:
+def _print_heldout(res) -> None:
     from rich import box
-    from rich.table import Table
+
+    from wmbench.cli.fit import Column, print_fitted
 
     s = res.heldout.summary()
-    t = Table(title=f"held-out selection: best {s.criterion} on {s.select_size} random "
-              f"conditions, scored on the other {s.eval_size} ({s.n_splits} splits)",
-              title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
-              pad_edge=False)
-    t.add_column("on the evaluation half", no_wrap=True)
-    for _, label, _ in _cols():
-        t.add_column(label, justify="right", no_wrap=True)
-    t.add_row("chosen score", *[_est(s.chosen[st], d) for st, _, d in _cols()])
+    title = (f"held-out selection: best {s.criterion} on {s.select_size} random "
+             f"conditions, scored on the other {s.eval_size} ({s.n_splits} splits)")
+    columns = [Column("on the evaluation half", "left", key=True),
+               *[Column(label.replace("\n", " ")) for _, label, _ in _cols()]]
+    # means over splits (a mean of counts is not a count): their own digits
+    rows = [["chosen score", *[_pair(s.chosen[st], digits=max(d, 2)) for st, _, d in _cols()]]]
     if s.baseline is not None:
-        t.add_row(f"always {res.options.baseline}", *[_est(s.baseline[st], d)
-                                                       for st, _, d in _cols()])
-    return t
+        rows.append([f"always {escape(res.options.baseline)}",
+                     *[_pair(s.baseline[st], digits=max(d, 2)) for st, _, d in _cols()]])
+    print_fitted(escape(title), columns, rows, box=box.SIMPLE_HEAD, collapse_padding=True,
+                 pad_edge=False)
 
 
 def _heldout_foot(res) -> str:
     s = res.heldout.summary()
     crit = s.criterion
     out = (f"most chosen: {s.most_chosen} ({100 * s.most_chosen_share:.0f}% of splits); "
-           f"best score in hindsight on each evaluation half: {crit} {_est(s.oracle, 3)}"
-           .replace("\n", " [") + ("]" if s.oracle.lo is not None else ""))
+           f"best score in hindsight on each evaluation half: {crit} {_est(s.oracle, 3)}")
     out += f"; optimism (how much better {crit} is on the selection half than held out) "
     out += f"{fmt(s.optimism, 3)}"
     if s.share_not_worse is not None:
@@ -161,13 +172,11 @@ def _tex(s: str) -> str:
         .replace("&", r"\&").replace("#", r"\#")
 
 
-def _tex_est(e, digits: int) -> str:
-    if e is None or e.value is None:
-        return "--"
-    f = (lambda v: f"{v:.{digits}f}") if digits else (lambda v: f"{v:g}")
-    if e.lo is None:
-        return f(e.value)
-    return f"{f(e.value)} [{f(e.lo)}, {f(e.hi)}]"
+def _tex_est(e, digits: int, stat: str | None = None) -> str:
+    """value [lo, hi] for LaTeX; a statistic's bounds as the table of statistics shows them
+    (a count's in whole counts)."""
+    p = _pair(e, stat) if stat is not None else _pair(e, digits=digits)
+    return "--" if p == "-" else p if isinstance(p, str) else p.text(False)
 
 
 def _latex(res, caption: str) -> str:
@@ -185,7 +194,7 @@ def _latex(res, caption: str) -> str:
              " & ".join(head) + " \\\\", "\\midrule"]
     for r in res.rows():
         cells = [str(r.place), f"\\texttt{{{_tex(r.score)}}}"]
-        cells += [_tex_est(getattr(r, s), d) for s, _, d in _cols()]
+        cells += [_tex_est(getattr(r, s), d, s) for s, _, d in _cols()]
         if opts.baseline:
             cells.append("--" if r.score == opts.baseline else _tex_est(r.vs_baseline,
                                                                         _digits(crit)))
@@ -255,7 +264,7 @@ def proxies(metric: MetricOpt = None,
                 "(default: replay_pos when it is among the scores; 'none': no "
                 "differences).")] = None,
             seed_bootstrap: Annotated[int, typer.Option(
-                "--seed-bootstrap", help="Seed resamples for the 95% intervals (per "
+                "--seed-bootstrap", help=f"Seed resamples for the {INTERVAL_LABEL}s (per "
                 "condition, with replacement; 0 = none).")] = 1000,
             boot_seed: Annotated[int, typer.Option(
                 "--boot-seed", help="Seed of the seed bootstrap (rank's draws: "
@@ -275,8 +284,8 @@ def proxies(metric: MetricOpt = None,
                 "--latex", help="A LaTeX (booktabs) table on stdout.")] = False,
             quiet: Quiet = False) -> None:
     """Which offline score should I trust? Every score against a closed-loop target:
-    Spearman rho, pairwise accuracy, top-1 failures, mean and CVaR regret with
-    seed-bootstrap intervals, and held-out selection over random condition halves
+    Spearman rho, pairwise accuracy, top-1 failures, mean and CVaR regret, each with its
+    interval over resampled seeds (--seed-bootstrap), and held-out selection over random condition halves
     (see docs/statistics.md, "Proxy leaderboard")."""
     from wmbench import api
     from wmbench.errors import WmbenchError
@@ -308,23 +317,24 @@ def proxies(metric: MetricOpt = None,
         return _csv(res)
     if latex:
         sys.stdout.write(_latex(res, f"Offline scores against {res.target} ({what}); "
-                                     f"sorted by {sort}; 95% seed-bootstrap intervals "
+                                     f"sorted by {sort}; {INTERVAL_LABEL}s "
                                      f"({seed_bootstrap} resamples)."))
         return
-    stdout.print(_leaderboard(res, f"proxy leaderboard: offline scores vs {res.target} "
-                                   f"({what}); sorted by {sort}"))
+    _print_leaderboard(res, f"proxy leaderboard: offline scores vs {res.target} ({what}); "
+                            f"sorted by {sort}")
     foot = (f"lower is better for every score; regret in {req.target.unit}; CVaR: mean regret "
             f"of the {res.cvar_k} worst of {len(res.conditions)} conditions")
     if seed_bootstrap:
-        foot += (f"; second line: 2.5-97.5% over {seed_bootstrap} seed resamples (per "
-                 "condition, with replacement; paired across scores)")
+        foot += (f"; [brackets]: {INTERVAL_LABEL} ({seed_bootstrap} resamples of the seeds "
+                 "per condition, with replacement; paired across scores; a count's bounds "
+                 "rounded outward to whole counts)")
     if base:
         foot += (f"; Δ and P(better): paired over the same resamples, share of resamples "
                  f"in which the score beats {base} on {sort}")
-    stdout.print(foot, style="dim", highlight=False)
+    stdout.print(foot, style="dim", highlight=False, markup=False)
     if res.heldout is not None:
-        stdout.print(_heldout_table(res))
-        stdout.print(_heldout_foot(res), style="dim", highlight=False)
+        _print_heldout(res)
+        stdout.print(_heldout_foot(res), style="dim", highlight=False, markup=False)
     tied = [r.score for r in res.rows() if r.n_choice_tied]
     if tied and not quiet:
         stderr.print(f"note: {len(tied)} score(s) tie for the best observer in some "

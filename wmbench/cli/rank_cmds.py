@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -24,6 +24,7 @@ from wmbench.cli.common import (
     complete_metrics,
     emit_json,
     emit_records_csv,
+    escape,
     fmt,
     get_budget,
     get_executor,
@@ -33,9 +34,7 @@ from wmbench.cli.common import (
     stderr,
     stdout,
 )
-
-if TYPE_CHECKING:
-    from rich.table import Table
+from wmbench.stats.intervals import INTERVAL_LABEL
 
 Controller = Annotated[ControllerChoice | None, typer.Option(
     "--controller", help="Controller of the episodes (closed loop and logged trajectories; "
@@ -54,80 +53,72 @@ def _stat_cols(*families: str) -> list[tuple[str, str, int]]:
             if not families or s.family in families]
 
 
-def _cell(row: dict, col: str, digits: int, seed_boot: bool) -> str:
+def _cell(row: dict, col: str, seed_boot: bool):
+    """A statistic of a rank row, with its seed interval (a Pair) when there is one; digits
+    and a count's whole-count bounds from the table of statistics."""
+    from wmbench.cli.fit import Pair
+    from wmbench.stats import statistics
+
+    st = statistics.get(col)
     v = row.get(col)
-    text = str(v) if isinstance(v, int) else fmt(v, digits)
+    text = st.fmt(v)
     if seed_boot and row.get(f"{col}_lo") is not None:
-        lo, hi = row[f"{col}_lo"], row[f"{col}_hi"]
-        text += f"\n{fmt(lo, digits)} – {fmt(hi, digits)}" if digits else f"\n{lo:g} – {hi:g}"
+        lo, hi = st.fmt_bounds(row[f"{col}_lo"], row[f"{col}_hi"])
+        return Pair(text, f"[{lo}, {hi}]", " ")
     return text
 
 
-def _summary_table(rows: list[dict], title: str, opts, cols=None,
-                   with_compare: bool = True) -> Table:
+def _print_summary(rows: list[dict], title: str, opts) -> None:
+    """One row per metric, a column per statistic (wmbench.stats.statistics); stacked
+    (wmbench.cli.fit) where the terminal is too narrow for every column."""
     from rich import box
-    from rich.table import Table
 
-    cols = cols or _stat_cols()
-    t = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
-              pad_edge=False)
-    t.add_column("metric", no_wrap=True)
-    for _, label, _ in cols:
-        t.add_column(label, justify="right", no_wrap=True)
-    compare = with_compare and opts.compare
-    if compare:
-        t.add_column("Δ mean regret\n95% CI", justify="right", no_wrap=True)
-        t.add_column("p sign-\nflip", justify="right", no_wrap=True)
+    from wmbench.cli.fit import Column, Pair, print_fitted
+
+    cols = _stat_cols()
+    columns = [Column("metric", "left", key=True),
+               *[Column(label.replace("\n", " ")) for _, label, _ in cols]]
+    if opts.compare:
+        columns += [Column(f"Δ mean regret vs {opts.compare}"), Column("p sign-flip")]
+    out = []
     for r in rows:
-        cells = [r["metric"]]
-        for col, _, d in cols:
-            cells.append(_cell(r, col, d, bool(opts.seed_bootstrap)))
-        if compare:
+        cells: list = [escape(r["metric"])]
+        cells += [_cell(r, col, bool(opts.seed_bootstrap)) for col, _, _ in cols]
+        if opts.compare:
             if r.get("diff_regret_mean") is None:
                 cells += ["-", "-"]
             else:
-                cells.append(f"{fmt(r['diff_regret_mean'], 4)}\n"
-                             f"{fmt(r['diff_lo'], 4)} – {fmt(r['diff_hi'], 4)}")
-                cells.append(f"{r['p_signflip']:.4f}")
-        t.add_row(*cells)
-    return t
+                cells += [Pair(fmt(r["diff_regret_mean"], 4),
+                               f"[{fmt(r['diff_lo'], 4)}, {fmt(r['diff_hi'], 4)}]", " "),
+                          f"{r['p_signflip']:.4f}"]
+        out.append(cells)
+    print_fitted(escape(title), columns, out, box=box.SIMPLE_HEAD, collapse_padding=True,
+                 pad_edge=False)
 
 
-def _summary_tables(rows: list[dict], title: str, opts) -> list[Table]:
-    """One table, one row per metric; with seed intervals (two lines a cell) it is split
-    in two (rank agreement, selection regret) so that it fits the terminal."""
-    if not opts.seed_bootstrap:
-        return [_summary_table(rows, title, opts)]
-    return [_summary_table(rows, "rank " + title, opts, _stat_cols("rank", "top1"), False),
-            _summary_table(rows, "selection regret", opts, _stat_cols("regret"), True)]
+def _print_per_condition(rows: list[dict], names: list[str], conditions: list[str]) -> None:
+    from wmbench.cli.fit import Column, print_fitted
 
-
-def _per_condition_table(rows: list[dict], names: list[str], conditions: list[str]) -> Table:
-    from rich.table import Table
-
-    t = Table(title="per condition: chosen observer, closed-loop oracle, regret",
-              title_justify="left")
-    t.add_column("condition")
-    t.add_column("oracle", overflow="fold")  # fold, never cut, a ~SCENARIO suffix
+    columns = [Column("condition", "left", key=True), Column("oracle", "left", key=True)]
     for m in names:
-        t.add_column(f"{m}\npick", overflow="fold")
-        t.add_column("regret", justify="right")
-        t.add_column("ρ", justify="right")
+        columns += [Column(f"{m} pick", "left", group=m), Column(f"{m} regret", group=m),
+                    Column(f"{m} ρ", group=m)]
     cell = {(r["metric"], r["condition"]): r for r in rows}
+    out = []
     for c in conditions:
         first = next((cell[(m, c)] for m in names if (m, c) in cell), None)
         if first is None:
             continue
-        cells = [c, first["oracle"]]
+        cells = [escape(c), escape(first["oracle"])]
         for m in names:
             r = cell.get((m, c))
             if r is None:
                 cells += ["-", "-", "-"]
                 continue
             pick = r["chosen"] + ("" if r["top1_ok"] else " ✗") + ("*" if r["choice_tied"] else "")
-            cells += [pick, fmt(r["regret"], 4), fmt(r["rho"], 2)]
-        t.add_row(*cells)
-    return t
+            cells += [escape(pick), fmt(r["regret"], 4), fmt(r["rho"], 2)]
+        out.append(cells)
+    print_fitted("per condition: chosen observer, closed-loop oracle, regret", columns, out)
 
 
 def _latex(rows: list[dict], title: str, opts) -> str:
@@ -197,8 +188,8 @@ def rank(metric: MetricOpt = None,
                                                 "resample (numpy default_rng).")] = 0,
          seed_bootstrap: Annotated[int, typer.Option(
              "--seed-bootstrap", help="N: resample the evaluation seeds N times (per "
-             "condition, with replacement) and give a 95% interval for every "
-             "statistic.")] = 0,
+             f"condition, with replacement) and give every statistic its {INTERVAL_LABEL}.")
+         ] = 0,
          per_condition: Annotated[bool, typer.Option(
              "--per-condition", help="Also the per-condition detail (chosen observer, "
              "oracle, regret); with --csv, print that instead of the summary.")] = False,
@@ -265,8 +256,7 @@ def rank(metric: MetricOpt = None,
         return
     for n in result.notes:
         stderr.print(f"note: {n}", highlight=False)
-    for table in _summary_tables(summary, title, opts):
-        stdout.print(table)
+    _print_summary(summary, title, opts)
     k = summary[0]["cvar_k"] if summary else None
     foot = (f"lower is better for both scores; regret in {tgt.unit}; top-1 fail: conditions "
             "where the offline pick is not a closed-loop best (offline ties go to the "
@@ -277,12 +267,13 @@ def rank(metric: MetricOpt = None,
                  f"conditions ({opts.boot} resamples), sign-flip p ({opts.perm}, +1 "
                  "corrected, two-sided)")
     if opts.seed_bootstrap:
-        foot += (f"; second line: 2.5-97.5% over {opts.seed_bootstrap} seed resamples "
-                 "(per condition, with replacement)")
+        foot += (f"; [brackets]: {INTERVAL_LABEL} ({opts.seed_bootstrap} resamples of the "
+                 "seeds per condition, with replacement; a count's bounds rounded outward "
+                 "to whole counts)")
     stdout.print(foot + f"; rank/{key} ({'cached' if cached else 'written'})",
-                 style="dim", highlight=False)
+                 style="dim", highlight=False, markup=False)
     if per_condition:
-        stdout.print(_per_condition_table(detail, names, cond_names))
+        _print_per_condition(detail, names, cond_names)
         stdout.print("✗: not a closed-loop best; *: tie in the offline score", style="dim")
     if show_sql:
         sys.stdout.flush()

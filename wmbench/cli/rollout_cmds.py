@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -38,9 +38,6 @@ from wmbench.cli.common import (
     stdout,
 )
 
-if TYPE_CHECKING:
-    from rich.table import Table
-
 Controller = Annotated[ControllerChoice | None, typer.Option(
     "--controller", help="Controller of the logged trajectories (default: the scenario's; "
     "the paper's policy comparison uses pure_pursuit_time).")]
@@ -58,46 +55,73 @@ Stride = Annotated[int, typer.Option("--stride", help="Steps between forks.")]
 
 
 CSV_COLS = ("observer", "condition", "mode", "H", "k", "seeds", "n_forks", "pos_m",
-            "pospool_m", "posmean_m", "head_rad", "headpool_rad", "headmean_rad")
+            "pos_ci95_m", "pospool_m", "posmean_m", "head_rad", "head_ci95_rad", "headpool_rad",
+            "headmean_rad")
 
 
-def _pivot_table(rows, title: str) -> Table:
-    """Observers x (H, k): pos@H averaged over the conditions (the compact default)."""
-    from rich.table import Table
+def _pm(mean: float | None, ci: float | None):
+    from wmbench.cli.fit import Pair
 
-    cells = list(dict.fromkeys((r["H"], r["k"]) for r in rows))
+    if mean is None:
+        return "-"
+    return Pair(fmt(mean), f"±{fmt(ci)}") if ci is not None else fmt(mean)
+
+
+def _pivot_rows(rows) -> tuple[list, list[list]]:
+    """Observers x (H, k): pos@H averaged over the conditions, with the half-width of that
+    average (the conditions' half-widths combined as independent: sqrt(sum h^2) / C)."""
+    from wmbench.vocabulary import k_sort_key
+
+    cells = sorted(dict.fromkeys((r["H"], r["k"]) for r in rows),
+                   key=lambda c: (c[0], k_sort_key(c[1])))
     observers = list(dict.fromkeys(r["observer"] for r in rows))
-    vals: dict[tuple, list[float]] = {}
+    vals: dict[tuple, list[tuple[float, float | None]]] = {}
     for r in rows:
         if r["pos_m"] is not None:
-            vals.setdefault((r["observer"], r["H"], r["k"]), []).append(r["pos_m"])
-    t = Table(title=escape(title), title_justify="left")
-    t.add_column("observer", min_width=max(map(len, observers), default=0), overflow="fold")
-    for H, k in cells:
-        t.add_column(f"H={H}\nk={k}", justify="right")
+            vals.setdefault((r["observer"], r["H"], r["k"]), []).append(
+                (r["pos_m"], r.get("pos_ci95_m")))
+    out = []
     for o in observers:
-        t.add_row(escape(o), *[fmt(sum(v) / len(v)) if (v := vals.get((o, H, k))) else "-"
-                               for H, k in cells])
-    return t
+        line: list = [escape(o)]
+        for H, k in cells:
+            v = vals.get((o, H, k))
+            if not v:
+                line.append("-")
+                continue
+            mean = sum(m for m, _ in v) / len(v)
+            ci = None if any(c is None for _, c in v) else \
+                (sum(c * c for _, c in v) ** 0.5) / len(v)  # type: ignore[operator]
+            line.append(_pm(mean, ci))
+        out.append(line)
+    return cells, out
 
 
-def _summary_table(rows, title: str) -> Table:
-    from rich.table import Table
+def _print_pivot(rows, title: str) -> None:
+    from wmbench.cli.fit import Column, print_fitted
 
-    t = Table(title=escape(title), title_justify="left")
+    cells, out = _pivot_rows(rows)
+    print_fitted(escape(title), [Column("observer", "left", key=True),
+                                 *[Column(f"H={H}\nk={k}") for H, k in cells]], out)
+
+
+def _print_summary(rows, title: str) -> None:
+    from wmbench.cli.fit import Column, print_fitted
+    from wmbench.vocabulary import k_sort_key
+
     # never cut an observer name (a ~SCENARIO suffix tells where a model was trained)
-    t.add_column("observer", min_width=max((len(r["observer"]) for r in rows), default=0),
-                 overflow="fold")
-    t.add_column("condition")
-    for c in ("H", "k", "seeds", "forks"):
-        t.add_column(c, justify="right")
-    for c in ("pos@H m", "pooled m", "pos mean(h) m", "head@H rad", "head mean(h) rad"):
-        t.add_column(c, justify="right")
-    for r in rows:
-        t.add_row(escape(r["observer"]), escape(r["condition"]), str(r["H"]), r["k"],
-                  str(r["seeds"]), str(r["n_forks"]), fmt(r["pos_m"]), fmt(r["pospool_m"]),
-                  fmt(r["posmean_m"]), fmt(r["head_rad"]), fmt(r["headmean_rad"]))
-    return t
+    columns = [Column("observer", "left", key=True), Column("condition", "left", key=True),
+               Column("H", key=True), Column("k", key=True), Column("seeds"), Column("forks"),
+               Column("pos@H m"), Column("pooled m"), Column("pos mean(h) m"),
+               Column("head@H rad"), Column("head mean(h) rad")]
+    order = {o: i for i, o in enumerate(dict.fromkeys(r["observer"] for r in rows))}
+    cond = {c: i for i, c in enumerate(dict.fromkeys(r["condition"] for r in rows))}
+    rows = sorted(rows, key=lambda r: (order[r["observer"]], cond[r["condition"]], r["H"],
+                                       k_sort_key(r["k"])))
+    print_fitted(escape(title), columns, [
+        [escape(r["observer"]), escape(r["condition"]), str(r["H"]), r["k"], str(r["seeds"]),
+         str(r["n_forks"]), _pm(r["pos_m"], r.get("pos_ci95_m")), fmt(r["pospool_m"]),
+         fmt(r["posmean_m"]), _pm(r["head_rad"], r.get("head_ci95_rad")),
+         fmt(r["headmean_rad"])] for r in rows])
 
 
 @cli_command
@@ -151,16 +175,18 @@ def rollout(observers: Observers = "analytic", conditions: Conditions = "nominal
         n_cond = len({r["condition"] for r in res.rows})
         where = f"mean over {n_cond} conditions" if n_cond > 1 else next(
             (r["condition"] for r in res.rows), "")
-        stdout.print(_pivot_table(res.rows, f"{title}: pos@H m, {where}"))
+        _print_pivot(res.rows, f"{title}: pos@H m, {where}")
         stdout.print("pos@H: each seed's RMSE over its forks at step H, mean over seeds (the "
                      "paper's score)" + (", then over conditions" if n_cond > 1 else "")
+                     + " ± its 95% Student-t half-width over seeds"
+                     + (" (the conditions' combined as independent)" if n_cond > 1 else "")
                      + f"; --full for the {len(res.rows)}-row table per condition (pooled, "
                      "mean over h, heading), --json for every number and the growth curves",
                      style="dim")
         return
-    stdout.print(_summary_table(res.rows, title))
+    _print_summary(res.rows, title)
     stdout.print("@H: each seed's RMSE over its forks at step H, mean over seeds (the paper's "
-                 "score); pooled: the RMSE over all forks and seeds; mean(h): the pooled RMSE "
+                 "score) ± its 95% Student-t half-width over seeds; pooled: the RMSE over all forks and seeds; mean(h): the pooled RMSE "
                  "averaged over h = 1..H", style="dim")
 
 

@@ -20,6 +20,7 @@ from wmbench.cli.common import (
     complete_observers,
     emit_json,
     emit_records_csv,
+    escape,
     fmt,
     get_store,
     one_output,
@@ -51,7 +52,8 @@ ConditionNames = Annotated[str | None, typer.Option(
     autocompletion=complete_conditions)]
 DryRunRm = Annotated[bool, typer.Option(
     "--dry-run", help="Say what would be removed and why; remove nothing.")]
-LIST_COLS = ("kind", "key", "created", "rows", "bytes", "wall_s", "label")
+LIST_COLS = ("kind", "key", "created", "rows", "bytes", "wall_s", "label", "scenario",
+             "controller")
 
 
 def plain_errors(fn: Callable) -> Callable:
@@ -116,17 +118,38 @@ def _what(m: dict[str, Any]) -> str:
     return ", ".join(names)
 
 
+def _settings(m: dict[str, Any], by_key: dict[str, dict], depth: int = 0
+              ) -> tuple[str | None, str | None]:
+    """(scenario, controller) of an artifact: its episode's, else its config's scenario,
+    else those of its first input (a replay's trajectories, a rank table's scores)."""
+    cfg = m.get("config") if isinstance(m.get("config"), dict) else {}
+    ep = cfg.get("episode")
+    if isinstance(ep, dict):
+        sc = ep.get("scenario")
+        return (sc.get("name") if isinstance(sc, dict) else sc), ep.get("controller")
+    sc = cfg.get("scenario")
+    if sc is not None:
+        name = sc.get("name") if isinstance(sc, dict) else sc
+        ctrl = cfg.get("controller")
+        return (None if name is None else str(name)), (None if ctrl is None else str(ctrl))
+    inputs = m.get("inputs")
+    if depth < 4 and isinstance(inputs, dict):
+        for key in inputs.values():
+            up = by_key.get(key) if isinstance(key, str) else None
+            if up is not None:
+                return _settings(up, by_key, depth + 1)
+    return None, None
+
+
 @artifacts_app.command("list")
 @cli_command
 @plain_errors
 def list_artifacts(kind: Kinds = None, key: Keys = None, observer: ObserverNames = None,
                    condition: ConditionNames = None, json: Json = False,
                    csv: Csv = False) -> None:
-    """Every valid artifact in the store, oldest first (damaged ones: one warning each);
-    the filters select as `artifacts rm` does."""
-    from rich.table import Table
-    from rich.text import Text
-
+    """Every valid artifact in the store, oldest first (damaged ones: one warning each),
+    with the scenario and controller it was made in; the filters select as `artifacts rm`
+    does."""
     from wmbench.runs.kinds import kind_info
     from wmbench.store.cleanup import select
 
@@ -142,17 +165,24 @@ def list_artifacts(kind: Kinds = None, key: Keys = None, observer: ObserverNames
                                                  _split(condition), kind_info())}
         rows = [m for m in rows if (m["kind"], m["key"]) in chosen
                 and (not kinds or m["kind"] in kinds)]
+    by_key = {v.manifest["key"]: v.manifest for v in scan.artifacts}
+    rows = [dict(zip(("scenario", "controller"), _settings(m, by_key), strict=True)) | m
+            for m in rows]
     if json:
         return emit_json({"artifacts": [{k: m.get(k) for k in LIST_COLS} for m in rows]})
     if csv:
         return emit_records_csv([{**m, "label": _what(m)} for m in rows], LIST_COLS)
-    t = Table(title=Text(f"artifacts in {store.root}"), title_justify="left")
-    for c in ("kind", "key", "created", "rows", "wall s", "what"):
-        t.add_column(c)
-    for m in rows:
-        t.add_row(*[Text(s) for s in (m["kind"], m["key"], str(m.get("created")),
-                                      str(m["rows"]), fmt(m.get("wall_s")), _what(m))])
-    stdout.print(t)
+    from wmbench.cli.fit import Column, print_fitted
+
+    columns = [Column("kind", "left", key=True), Column("key", "left", key=True),
+               Column("what", "left", key=True, wrap=True), Column("scenario", "left"),
+               Column("controller", "left"), Column("rows"), Column("wall s"),
+               Column("created", "left", wrap=True)]
+    print_fitted(escape(f"artifacts in {store.root}"), columns, [
+        [escape(str(x)) for x in (m["kind"], m["key"], _what(m), m["scenario"] or "-",
+                                  m["controller"] or "-", m["rows"])]
+        + [fmt(m.get("wall_s")), escape(str(m.get("created")).replace("T", " "))]
+        for m in rows])
     say(f"{len(rows)} artifact(s)")
 
 

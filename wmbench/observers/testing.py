@@ -132,12 +132,12 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
     def no_mutation():
         st = obs.init(log.states[:, 0].copy(), ctx)
         frozen = {k: v.copy() for k, v in st.items()}
+        cur = st
         for k in range(5):
             inputs = {"u_odo": log.u_odo[:, k].copy(), "z": log.z[:, k].copy(),
                       "mask": log.mask[:, k].copy()}
             before = {n: a.copy() for n, a in inputs.items()}
-            new, _ = obs.step(st if k == 0 else new, inputs["u_odo"], inputs["z"],
-                              inputs["mask"])
+            cur, _ = obs.step(cur, inputs["u_odo"], inputs["z"], inputs["mask"])
             for n, a in inputs.items():
                 if not np.array_equal(a, before[n]):
                     return (f"step mutated its input {n} at step {k}: copy it before "

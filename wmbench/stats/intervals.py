@@ -11,6 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# What every table, figure and help text calls the interval of a rank statistic.
+INTERVAL_LABEL = "95% seed-bootstrap interval"
+
 
 @dataclass(frozen=True)
 class Estimate:

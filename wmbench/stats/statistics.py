@@ -92,6 +92,18 @@ class Statistic:
             return "-"
         return f"{v:g}" if self.is_count else f"{v:.{self.digits}f}"
 
+    def fmt_bounds(self, lo: float | None, hi: float | None) -> tuple[str, str]:
+        """An interval's bounds as tables show them. A count's bounds are whole counts,
+        rounded outward (a resampled quantile such as 6.975 is shown as 6, the upper 10.2
+        as 11), so the interval shown contains the one computed."""
+        if lo is None or hi is None or lo != lo or hi != hi:
+            return "-", "-"
+        if self.is_count:
+            import math
+
+            return f"{math.floor(lo + 1e-9):d}", f"{math.ceil(hi - 1e-9):d}"
+        return f"{lo:.{self.digits}f}", f"{hi:.{self.digits}f}"
+
 
 def _p(name: str) -> Callable[[Parts], np.ndarray]:
     def mirror(parts: Parts) -> np.ndarray:

@@ -405,9 +405,18 @@ def read_rollouts(store, units: Sequence, columns: list[str] | None = None) -> p
     return pa.concat_tables(parts, promote_options="default")
 
 
+def _halfwidth(values: np.ndarray) -> float | None:
+    """The 95% Student-t half-width of the mean over seeds (None for fewer than 2)."""
+    from wmbench.stats.intervals import t_halfwidth
+
+    v = t_halfwidth(values)
+    return None if not np.isfinite(v) else v
+
+
 def rollout_scores(store, units: Sequence) -> list[dict[str, Any]]:
     """Per unit: observer, condition, mode, H, k, seeds, n_forks, the scores (pos_m and
-    head_rad: each seed's RMSE over its forks at h = H, averaged over seeds, the paper's;
+    head_rad: each seed's RMSE over its forks at h = H, averaged over seeds, the paper's,
+    with pos_ci95_m and head_ci95_rad, their 95% Student-t half-widths over seeds;
     pospool_m, headpool_rad: the RMSE over all forks and seeds at h = H; posmean_m,
     headmean_rad: the pooled RMSE averaged over h = 1..H), the same under their metric
     names, and the pooled growth curves over h = 1..H (pos_curve_m, head_curve_rad)."""
@@ -435,6 +444,7 @@ def rollout_scores(store, units: Sequence) -> list[dict[str, Any]]:
         pos_c = np.sqrt(pos_mse[idx].reshape(H, n_seeds).mean(1))
         head_c = np.sqrt(head_mse[idx].reshape(H, n_seeds).mean(1))
         last = idx.reshape(H, n_seeds)[-1]  # the h = H row of every seed
+        ci = {"pos_ci95_m": _halfwidth(pos_rmse[last]), "head_ci95_rad": _halfwidth(head_rmse[last])}
         scores = {"pos": float(pos_rmse[last].mean()), "head": float(head_rmse[last].mean()),
                   "pospool": float(pos_c[-1]), "headpool": float(head_c[-1]),
                   "posmean": float(pos_c.mean()), "headmean": float(head_c.mean())}
@@ -444,7 +454,7 @@ def rollout_scores(store, units: Sequence) -> list[dict[str, Any]]:
             "n_forks": int(n_forks[idx[0]]),
             "pos_m": scores["pos"], "pospool_m": scores["pospool"],
             "posmean_m": scores["posmean"], "head_rad": scores["head"],
-            "headpool_rad": scores["headpool"], "headmean_rad": scores["headmean"],
+            "headpool_rad": scores["headpool"], "headmean_rad": scores["headmean"], **ci,
             "metrics": {rollout_metric_name(q, H, u.k, u.mode): v for q, v in scores.items()},
             "pos_curve_m": pos_c.tolist(), "head_curve_rad": head_c.tolist(),
         })
