@@ -224,9 +224,14 @@ class ConditionTable:
         canon = _canonical_sweep_name(item)
         if canon is not None and canon in self.conditions:
             return [self.conditions[canon]]
+        from wmbench.errors import did_you_mean
+
+        hint = did_you_mean(item, [*self.groups, *self.conditions])
+        sweeps = sorted({n.split("=")[0] for n in self.conditions if "=" in n})
         raise WmbenchError(
-            f"unknown condition or group {item!r}; known groups: {', '.join(self.groups)}; "
-            f"conditions: {', '.join(self.conditions)}"
+            f"unknown condition or group {item!r}{hint}; groups: {', '.join(self.groups)}; "
+            f"{len(self.conditions)} conditions in {self.source}"
+            + (f" (sweeps {', '.join(sweeps)}: NAME=VALUE)" if sweeps else "")
         )
 
 

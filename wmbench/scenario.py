@@ -498,8 +498,11 @@ def load_scenario(spec: str | Path | None = None) -> Scenario:
     if not (text.endswith(".toml") or os.sep in text or p.is_file()):
         found = scenario_file(text)
         if found is None:
-            raise WmbenchError(f"unknown scenario {text!r}; known: "
-                               f"{', '.join(scenario_names())} (or give a path to a TOML file)")
+            from wmbench.errors import did_you_mean
+
+            names = scenario_names()
+            raise WmbenchError(f"unknown scenario {text!r}{did_you_mean(text, names)}; known: "
+                               f"{', '.join(names)} (or give a path to a TOML file)")
         p = found
     try:
         mtime = p.stat().st_mtime_ns

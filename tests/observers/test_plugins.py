@@ -217,7 +217,7 @@ def test_plugin_that_fails_to_import_or_build(tmp_path, monkeypatch):
     line = one_error_line(wm(store, "closedloop", "-o", "picky:Picky(width=3)", "--seeds", "2"))
     assert "picky:Picky(width=3)" in line and "width 3 is too small" in line
     line = one_error_line(wm(store, "closedloop", "-o", "picky:Picky(depth=3)", "--seeds", "2"))
-    assert "unexpected keyword argument 'depth'" in line
+    assert "unknown keyword argument 'depth'" in line and "Picky takes width" in line
     line = one_error_line(wm(store, "closedloop", "-o", "picky:Picky(3)", "--seeds", "2"))
     assert "only keyword arguments" in line
     assert artifacts(store) == []

@@ -189,7 +189,9 @@ def list_artifacts(kind: Kinds = None, key: Keys = None, observer: ObserverNames
 @artifacts_app.command("show")
 @cli_command
 @plain_errors
-def show_artifact(key: Annotated[str, typer.Argument(help="Artifact key (a unique prefix works).")],
+def show_artifact(key: Annotated[str, typer.Argument(
+        help="Artifact key (a unique prefix works), KIND/KEY as commands print it "
+        "(rank/KEY, rank_conditions/KEY) or the artifact's file path.")],
                   json: Json = False, csv: Annotated[bool, typer.Option(
                       "--csv", help="The artifact's whole table as CSV on stdout.")] = False,
                   ) -> None:
@@ -199,7 +201,7 @@ def show_artifact(key: Annotated[str, typer.Argument(help="Artifact key (a uniqu
 
     one_output(json=json, csv=csv)
     store = get_store()
-    kind, full = store.find(key)
+    kind, full = _find(store, key)
     store.check(kind, full)
     man = store.manifest(kind, full)
     if json:
@@ -216,6 +218,32 @@ def show_artifact(key: Annotated[str, typer.Argument(help="Artifact key (a uniqu
     for r in head:
         t.add_row(*[Text(fmt(r[c])) for c in cols[:12]])
     stdout.print(t)
+
+
+def _find(store, text: str) -> tuple[str, str]:
+    """(kind, key) of ``KEY``, ``KIND/KEY`` (what ``rank`` and the report print: the kind
+    picks one of the tables sharing a key) or a path ``.../KIND/KEY.parquet|json``."""
+    from wmbench.store.store import check_kind
+
+    t = text.strip()
+    for suffix in (".parquet", ".json"):
+        t = t.removesuffix(suffix)
+    head, sep, tail = t.rstrip("/").rpartition("/")
+    if not sep:
+        return store.find(t)
+    from wmbench.errors import did_you_mean
+    from wmbench.runs.kinds import table_names
+
+    kind = check_kind(head.rpartition("/")[2])
+    if kind not in table_names():
+        raise WmbenchError(f"unknown artifact kind {kind!r} in {text!r}"
+                           f"{did_you_mean(kind, table_names())}; known: "
+                           f"{', '.join(table_names())}")
+    found_kind, full = store.find(tail)
+    if kind != found_kind and not store.exists(kind, full):
+        raise WmbenchError(f"no {kind} artifact with key {tail!r} in {store.root} (key "
+                           f"{full} is a {found_kind} artifact)")
+    return kind, full
 
 
 def _still_bad(store, p) -> bool:

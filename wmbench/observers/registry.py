@@ -440,9 +440,27 @@ def resolve_one(name: str, scenario: Scenario | None = None) -> ObserverSpec:
                 return found
     if ":" in head:
         return _class_spec(canonical_name(head, kwargs), head, kwargs)
-    raise WmbenchError(
-        f"unknown observer {name!r}; known: {', '.join(known_names())}; "
-        f"groups: {', '.join(groups())}; or give module:Class for your own")
+    raise _unknown(name, head, kwargs)
+
+
+def _unknown(name: str, head: str, kwargs: dict[str, Any]) -> WmbenchError:
+    """Why ``name`` resolves to nothing: keyword arguments to an observer that takes none,
+    or an unknown name, with the closest known names (never the whole list)."""
+    from wmbench.errors import did_you_mean
+
+    known = known_names()
+    gs = list(groups())
+    if kwargs and head in known:
+        return WmbenchError(f"observer {name!r}: {head!r} takes no keyword arguments (got "
+                            f"{', '.join(sorted(kwargs))}); give a module:Class for an "
+                            "observer with arguments")
+    builtins = [n for n in _SPECS if n in known]
+    rest = len(known) - len(builtins)
+    return WmbenchError(
+        f"unknown observer {name!r}{did_you_mean(head, [*known, *gs])}; known: "
+        f"{', '.join(builtins)}" + (f" and {rest} more (wmbench models lists the learned "
+                                    "ones)" if rest else "")
+        + f"; groups: {', '.join(gs)}; or give module:Class for your own")
 
 
 def _class_spec(name: str, entry: str, kwargs: dict[str, Any]) -> ObserverSpec:
@@ -450,14 +468,36 @@ def _class_spec(name: str, entry: str, kwargs: dict[str, Any]) -> ObserverSpec:
     if not callable(obj):
         raise WmbenchError(f"observer {name!r}: {entry} is not a class or factory")
     try:
-        inspect.signature(obj).bind(**kwargs)
-    except TypeError as e:
-        raise WmbenchError(f"observer {name!r}: {e}") from None
-    except ValueError:
-        pass  # no signature to check (a builtin); the constructor will tell
+        sig = inspect.signature(obj)
+    except (TypeError, ValueError):
+        sig = None  # no signature to check (a builtin); the constructor will tell
+    if sig is not None:
+        try:
+            sig.bind(**kwargs)
+        except TypeError as e:
+            raise WmbenchError(f"observer {name!r}: {_bad_kwargs(obj, sig, kwargs, e)}"
+                               ) from None
     doc = (inspect.getdoc(obj) or "").strip().splitlines()
     return ObserverSpec(name=name, entry=entry, kwargs=kwargs, version=code_version(obj),
                         description=doc[0] if doc else "")
+
+
+def _bad_kwargs(obj: Any, sig: inspect.Signature, kwargs: dict[str, Any], e: TypeError
+                ) -> str:
+    """An unknown keyword argument named with the closest accepted one and the accepted
+    list; any other binding error as Python says it."""
+    from wmbench.errors import did_you_mean
+
+    params = [p.name for p in sig.parameters.values()
+              if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    takes_any = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    unknown = [k for k in kwargs if k not in params]
+    what = getattr(obj, "__name__", "it")
+    if unknown and not takes_any:
+        k = unknown[0]
+        return (f"unknown keyword argument {k!r}{did_you_mean(k, params)}; {what} takes "
+                + (", ".join(params) if params else "none"))
+    return str(e)
 
 
 def builtin(name: str, entry: str, description: str) -> ObserverSpec:

@@ -144,6 +144,27 @@ def _num(v) -> float | None:
     return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
 
 
+def duckdb_message(e: BaseException) -> str:
+    """DuckDB's error on one line with its hints kept (``Did you mean "closedloop"?``,
+    ``Candidate bindings: ...``) and the place it points at (``at line 1: 'observr'``)."""
+    lines = str(e).splitlines()
+    if not lines:
+        return type(e).__name__
+    out, where = [], ""
+    for i, line in enumerate(lines):
+        m = re.match(r"^LINE (\d+): ?(.*)$", line)
+        if m is not None:
+            caret = lines[i + 1] if i + 1 < len(lines) else ""
+            start = caret.find("^") - (len(line) - len(m.group(2)))
+            n = len(caret.strip())
+            token = m.group(2)[start:start + n] if start >= 0 and n else ""
+            where = f" (at line {m.group(1)}" + (f": {token!r})" if token.strip() else ")")
+            break
+        if line.strip():
+            out.append(line.strip())
+    return " ".join(out) + where
+
+
 def query(store: Store, sql: str, *, unsafe: bool = False,
           on_problem: Callable[[Problem], None] | None = None) -> pa.Table:
     """Run ``sql`` over the store's views (see :func:`connect`); errors are WmbenchError."""
@@ -152,7 +173,7 @@ def query(store: Store, sql: str, *, unsafe: bool = False,
         con = connect(store, unsafe=unsafe, on_problem=on_problem)
         return sql_arrow(con, sql)
     except duckdb.Error as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        msg = duckdb_message(e)
         if isinstance(e, duckdb.PermissionException) and not unsafe:
             msg += " (wmbench sql is read-only over the store; --unsafe lifts this)"
         raise WmbenchError(f"SQL error: {msg}") from None

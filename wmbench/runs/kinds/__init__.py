@@ -235,8 +235,15 @@ def get_metric(name: str) -> Metric:
         m = k.find_metric(name)
         if m is not None:
             return m
+    from wmbench.errors import did_you_mean
+
     fixed = [n for k in KINDS.values() for n in k.scores]
     hints = [k.hint for k in KINDS.values() if k.hint]
+    examples = [m.name for m in list_metrics()]
+    hint = did_you_mean(name, [*fixed, *examples])
+    if hint:  # the closest names say enough; the catalogue is one command away
+        raise WmbenchError(f"unknown metric {name!r}{hint}; wmbench rank --list-metrics "
+                           "lists them")
     raise WmbenchError(f"unknown metric {name!r}; known: {', '.join(fixed)}"
                        + "".join(f", and {h}" for h in hints)
                        + " (wmbench rank --list-metrics)")
