@@ -488,6 +488,30 @@ class StudyRun:
     generalization: bool = False
 
 
+@dataclass
+class StudyStatus:
+    """``wmbench study run --dry-run``: the steps a study run would take and, per step, the
+    status of each of its units (``wmbench.runs.plan.Step``: cached, missing, stale with
+    the reason, damaged); nothing is computed."""
+
+    path: Path
+    designs: list[str]  # a generalization study's scenarios
+    stages: list[str]
+    steps: list[tuple[str, list]]
+    generalization: bool = False
+
+    def counts(self) -> dict[str, int]:
+        """Units by status over every step (each unit once)."""
+        seen: dict[str, str] = {}
+        for _, steps in self.steps:
+            for s in steps:
+                seen.setdefault(s.unit.key, s.shown)
+        out: dict[str, int] = {}
+        for v in seen.values():
+            out[v] = out.get(v, 0) + 1
+        return out
+
+
 def _study_path(path: str | Path | None) -> Path:
     from wmbench.config import find_config
 
@@ -504,11 +528,12 @@ def _designs(st, designs: Sequence[str] | None) -> list[str]:
 def study(path: str | Path | None = None, designs: Sequence[str] | None = None,
           stages: Sequence[str] | None = None, *, seeds: int | None = None, store=None,
           executor=None, reporter: Reporter = SILENT, budget: int = DEFAULT_BUDGET,
-          say=lambda msg: None) -> StudyRun:
+          say=lambda msg: None, dry_run: bool = False):
     """``wmbench study run``: compute a study's (or a generalization study's) units, design
     by design (scenario by scenario); ``say`` gets a line before and after each step.
     ``path``: the study TOML (default: paper.toml of $WMBENCH_CONFIGS, ./configs or the
-    package's); ``seeds`` overrides the paper design's evaluation seeds."""
+    package's); ``seeds`` overrides the paper design's evaluation seeds. A StudyRun, or
+    with ``dry_run`` a StudyStatus (every step's units and their status; nothing run)."""
     from wmbench.study import (
         STAGES,
         is_generalization,
@@ -518,20 +543,26 @@ def study(path: str | Path | None = None, designs: Sequence[str] | None = None,
         run_study,
     )
     from wmbench.study.generalization import STAGES as GEN_STAGES
+    from wmbench.study.runner import Runner
 
     path = _study_path(path)
     st = open_store(store)
+    dry = Runner(st, dry_run=True) if dry_run else None
     if is_generalization(path):
         if designs or seeds is not None:
             raise WmbenchError("--design and --seeds do not apply to a generalization study")
         g = load_generalization(path)
         stage_list = list(stages or GEN_STAGES)
-        times = run_generalization(st, g, stage_list, executor, reporter, budget, say)
+        times = run_generalization(st, g, stage_list, executor, reporter, budget, say, dry)
+        if dry is not None:
+            return StudyStatus(path, list(g.scenarios), stage_list, dry.planned, True)
         return StudyRun(path, list(g.scenarios), stage_list, times, True)
     s = load_study(path)
     names = _designs(s, designs)
     stage_list = list(stages or [*STAGES, "rank"])
-    times = run_study(st, s, names, stage_list, executor, reporter, seeds, budget, say)
+    times = run_study(st, s, names, stage_list, executor, reporter, seeds, budget, say, dry)
+    if dry is not None:
+        return StudyStatus(path, names, stage_list, dry.planned)
     return StudyRun(path, names, stage_list, times)
 
 

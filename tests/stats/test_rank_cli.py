@@ -180,3 +180,27 @@ def test_list_metrics_and_bad_input():
     assert "--boot must be" in one_error_line(runner.invoke(app, ["rank", "--boot", "0"]))
     assert "at least two observers" in one_error_line(
         runner.invoke(app, ["rank", "--observers", "ekf", "--conditions", "nominal"]))
+
+
+def test_dry_run_plans_the_rank_table_and_its_inputs(store):
+    """rank --dry-run (README's general convention): the table's status and its inputs',
+    nothing written; with --compute the missing inputs would be computed, else blocked."""
+    before = sorted(p.name for p in store.rglob("*.parquet"))
+    r = wm(store, "rank", *SCOPE, "-m", "replay_lat", "--seed-bootstrap", "7", "--dry-run",
+           "--json")
+    assert r.exit_code == 0, r.output
+    j = json.loads(r.stdout)
+    assert j["dry_run"] is True
+    (table,) = [a for a in j["artifacts"] if a["kind"] == "rank"]
+    assert table["status"] == "missing" and " rank --observers dr,ekf" in table["command"]
+    assert {a["status"] for a in j["artifacts"] if a["kind"] == "replay"} == {"cached"}
+    r = wm(store, "rank", *SCOPE, "-m", "rollout_pos_H20_kinf", "--dry-run", "--json")
+    rolls = [a for a in json.loads(r.stdout)["artifacts"] if a["kind"] == "rollout"]
+    assert rolls and {a["status"] for a in rolls} == {"blocked"}
+    r = wm(store, "rank", *SCOPE, "-m", "rollout_pos_H20_kinf", "--dry-run", "--compute",
+           "--json")
+    rolls = [a for a in json.loads(r.stdout)["artifacts"] if a["kind"] == "rollout"]
+    assert {a["status"] for a in rolls} == {"missing"}
+    text = wm(store, "rank", *SCOPE, "-m", "replay_lat", "--dry-run").stdout
+    assert "dry run: nothing computed" in text and "would be computed" in text
+    assert sorted(p.name for p in store.rglob("*.parquet")) == before

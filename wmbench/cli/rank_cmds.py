@@ -12,6 +12,7 @@ from wmbench.cli.common import (
     ConditionsFile,
     ControllerChoice,
     Csv,
+    DryRun,
     Json,
     Observers,
     Quiet,
@@ -30,6 +31,7 @@ from wmbench.cli.common import (
     get_executor,
     get_store,
     one_output,
+    print_plan,
     seeds_title,
     stderr,
     stdout,
@@ -197,6 +199,7 @@ def rank(metric: MetricOpt = None,
              "--show-sql", help="Print the SQL statements that produced the table.")] = False,
          compute: Annotated[bool, typer.Option(
              "--compute", help="Compute missing input artifacts instead of stopping.")] = False,
+         dry_run: DryRun = False,
          list_metrics: Annotated[bool, typer.Option(
              "--list-metrics", help="List the available scores and exit.")] = False,
          json: Json = False, csv: Csv = False,
@@ -215,6 +218,13 @@ def rank(metric: MetricOpt = None,
     store = get_store()
     ep = api.episode(scenario, steps, timing, controller)
     rep = RichReporter(quiet or json or csv or latex, warnings=not quiet)
+    if dry_run:  # the rank table and, with --compute, the inputs it would compute
+        return print_plan(api.rank(
+            metric or "replay_pos", observers, conditions, seeds, target=target,
+            compare=compare, boot=boot, perm=perm, boot_seed=boot_seed,
+            seed_bootstrap=seed_bootstrap, episode=ep, warmup=warmup, stride=stride,
+            compute=compute, force=show_sql, dry_run=True, conditions_file=conditions_file,
+            store=store), json, quiet)
     try:
         run = api.rank(metric or "replay_pos", observers, conditions, seeds, target=target,
                        compare=compare, boot=boot, perm=perm, boot_seed=boot_seed,

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from wmbench.cli.common import (
+    DryRun,
     Json,
     Quiet,
     RichReporter,
@@ -48,11 +49,12 @@ def run(study: StudyFile = None,
             "--stage", help="Stages, comma-separated: models, sim, main, rollout, modes, "
             "extra, proxies, rank; of a generalization study models, eval, proxies, rank "
             "(default: all).")] = None,
-        seeds: SeedsN = None,
+        seeds: SeedsN = None, dry_run: DryRun = False,
         json: Json = False, quiet: Quiet = False) -> None:
     """Compute everything a study's report reads: train its models, run its evaluations
     and rank tables, design by design (or scenario by scenario for a generalization
-    study), in one process (cache hits are free)."""
+    study), in one process (cache hits are free). --dry-run: the study's status, step by
+    step (cached, stale with the reason, missing), computing nothing."""
     from wmbench import api
     from wmbench.cli.common import seed_count
 
@@ -61,11 +63,53 @@ def run(study: StudyFile = None,
                                                                           markup=False))
     run = api.study(study, _split(design) or None, _split(stage) or None,
                     seeds=seed_count(seeds) if seeds is not None else None, store=get_store(),
-                    executor=get_executor(), reporter=rep, budget=get_budget(), say=say)
+                    executor=None if dry_run else get_executor(), reporter=rep,
+                    budget=get_budget(), say=say, dry_run=dry_run)
+    if dry_run:
+        return _print_status(run, json, quiet)
     if json:
         what = "scenarios" if run.generalization else "designs"
         emit_json({"study": str(run.path), what: run.designs, "stages": run.stages,
                    "wall_s": run.wall_s})
+
+
+def _print_status(status, as_json: bool, quiet: bool) -> None:
+    """A study's dry run: per step its units by status, then every unit not cached (each
+    once) with why, as `dvc status` lists what changed."""
+    from wmbench.cli.common import STYLE, escape, print_status_table
+    from wmbench.cli.fit import Column, print_fitted
+
+    if as_json:
+        return emit_json({"dry_run": True, "study": str(status.path),
+                          ("scenarios" if status.generalization else "designs"): status.designs,
+                          "stages": status.stages, "counts": status.counts(),
+                          "steps": [{"step": name, "units": [
+                              {"kind": s.unit.kind, "key": s.unit.key, "unit": s.unit.label,
+                               "status": s.shown, "reason": s.reason,
+                               "command": s.unit.command()} for s in steps]}
+                              for name, steps in status.steps]})
+    if quiet:
+        return
+    shown = ("cached", "stale", "missing", "damaged")
+    rows = []
+    for name, steps in status.steps:
+        n = {k: sum(s.shown == k for s in steps) for k in shown}
+        rows.append([escape(name), str(len(steps)),
+                     *[f"[{STYLE[k]}]{n[k]}[/]" if n[k] else "0" for k in shown]])
+    print_fitted(escape(f"study {status.path}: dry run, nothing computed"),
+                 [Column("step", "left", key=True, wrap=True), Column("units"),
+                  *[Column(k) for k in shown]], rows)
+    todo: dict[str, tuple] = {}
+    for _, steps in status.steps:
+        for s in steps:
+            if s.shown != "cached":
+                todo.setdefault(s.unit.key, (s.unit, s.shown, s.reason))
+    if todo:
+        print_status_table(list(todo.values()), f"{len(todo)} unit(s) not cached")
+    counts = status.counts()
+    stdout.print(", ".join(f"{counts.get(k, 0)} {k}" for k in shown)
+                 + (": `wmbench study run` would compute the stale and missing ones"
+                    if todo else ": everything is cached"), highlight=False)
 
 
 def _split(v: str | None) -> list[str]:

@@ -233,8 +233,8 @@ class ScenarioContext:
 
 def run_generalization(store: Store, g: Generalization, stages: list[str],
                        executor: Executor | None = None, rep: Reporter | None = None,
-                       budget: int | None = None, say: Callable[[str], None] = lambda msg: None
-                       ) -> dict[str, float]:
+                       budget: int | None = None, say: Callable[[str], None] = lambda msg: None,
+                       runner: Runner | None = None) -> dict[str, float]:
     """Train (models), evaluate (eval: the protocols; proxies: the leaderboard's inputs)
     and rank (rank) every scenario; returns wall seconds per step. Models of every scenario
     train in one plan, as do evaluations."""
@@ -245,7 +245,7 @@ def run_generalization(store: Store, g: Generalization, stages: list[str],
     if unknown:
         raise WmbenchError(f"unknown stage(s) {unknown}; known: {', '.join(STAGES)}")
     ctxs = [ScenarioContext(g, s) for s in g.scenarios]
-    runner = Runner(store, executor, rep or SILENT, budget, say)
+    runner = runner or Runner(store, executor, rep or SILENT, budget, say)
     name = "generalization"
     if "models" in stages:
         models = [u for c in ctxs for u in c.units("models")]

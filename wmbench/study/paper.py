@@ -387,12 +387,14 @@ def rank_units(store: Store, ctx: StudyContext) -> list[RankUnit]:
 def run_study(store: Store, study: Study, designs: list[str], stages: list[str],
               executor: Executor | None = None, rep: Reporter | None = None,
               seeds: int | None = None, budget: int | None = None,
-              say: Callable[[str], None] = lambda msg: None) -> dict[str, float]:
+              say: Callable[[str], None] = lambda msg: None,
+              runner: Runner | None = None) -> dict[str, float]:
     """Compute the units of ``stages`` for each design (models first, those of every design
     in one plan; then per design every evaluation stage in one plan, then the rank
     tables); ``say`` gets one line per step. Returns the wall seconds per step
     (``design:step``; ``paper,robust:models`` for the shared training). ``seeds``
-    overrides the paper design's."""
+    overrides the paper design's; ``runner``: one of the caller's (a dry runner plans the
+    steps instead)."""
     from wmbench.progress import SILENT
     from wmbench.runs.base import dedupe
 
@@ -402,7 +404,7 @@ def run_study(store: Store, study: Study, designs: list[str], stages: list[str],
                            f"{', '.join((*STAGES, 'rank'))}")
     ctxs = [StudyContext(study, study.design(d), seeds if d == "paper" else None)
             for d in designs]
-    runner = Runner(store, executor, rep or SILENT, budget, say)
+    runner = runner or Runner(store, executor, rep or SILENT, budget, say)
     if set(stages) & {"models", *EVAL_STAGES}:  # the workers import while we plan
         runner.start_workers()
     if "models" in stages and len(ctxs) > 1:  # one plan: the workers share the queue
