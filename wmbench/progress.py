@@ -35,5 +35,9 @@ class Reporter:
     def started(self, names: list[str], epochs: int) -> None:
         """Training of the models ``names`` started."""
 
+    def finished(self, kind: str, label: str, done: int, total: int, wall_s: float) -> None:
+        """A unit was written: the ``done``-th of the ``total`` a command computes (the CLI
+        prints a line per unit where no progress bar can be drawn: a pipe, a log)."""
+
 
 SILENT = Reporter()

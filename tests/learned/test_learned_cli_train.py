@@ -154,3 +154,26 @@ def test_retrained_weights_change_downstream_keys(trained_copy, tiny):
     (a3,) = json.loads(wm(store.root, *args, "--json").stdout)["artifacts"]
     assert a3["status"] == "computed" and a3["key"] != a1["key"]
     assert store.exists("closedloop", a1["key"])
+
+
+def test_piped_train_prints_a_line_per_unit_and_stacked_models_their_share(tiny, tmp_path):
+    """Piped (no bar can be drawn), each written unit is one stderr line; models trained
+    in one stack show their share of its time and the stack's own."""
+    r = wm(tmp_path, "train", "--model", "gru_ekf,gru_dr", "--seed", "3", "--workers", "1")
+    assert r.exit_code == 0, r.output
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("[")]
+    n = len(lines)
+    assert n >= 3  # the datasets and both checkpoints
+    assert all(ln.startswith(f"[{i}/{n}] ") and ln.endswith(" s)") for i, ln in
+               enumerate(lines, start=1))
+    ckpts = [ln for ln in lines if " checkpoint " in ln]
+    assert {ln.split(" checkpoint ")[1].split(" written")[0] for ln in ckpts} == \
+        {"gru_ekf@3", "gru_dr@3"}
+    assert "stack" in r.stdout and "2 models" in r.stdout
+    rows = json.loads(wm(tmp_path, "train", "--model", "gru_ekf,gru_dr", "--seed", "3",
+                         "--workers", "1", "--json").stdout)["models"]
+    for row in rows:
+        assert row["stack_size"] == 2
+        assert row["stack_wall_s"] == pytest.approx(2 * row["wall_s"], abs=2e-3)
+    quiet = wm(tmp_path, "closedloop", "-o", "dr", "-c", "nominal", "--seeds", "2", "-q")
+    assert quiet.stderr == ""

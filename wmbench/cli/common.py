@@ -346,11 +346,22 @@ class RichReporter(Reporter):
         if self.warnings:
             stderr.print(f"warning: {escape(msg)}", highlight=False)
 
+    def finished(self, kind: str, label: str, done: int, total: int, wall_s: float) -> None:
+        # where a bar is drawn it shows the progress; into a pipe or a log, a line per
+        # unit says that long work is moving (and what took the time)
+        if self.quiet or self._bars():
+            return
+        stderr.print(f"[{done}/{total}] {kind} {escape(label)} written ({wall_s:.1f} s)",
+                     highlight=False, soft_wrap=True)
+
+    def _bars(self) -> bool:
+        return bool(stderr.is_terminal and _isatty(sys.stderr))
+
     @contextmanager
     def progress(self, description: str, total: int) -> Iterator[Callable[[int], None]]:
         # Bars only on a terminal (never into a pipe or a log), transient (erased when
         # done), and never capturing stdout: piped tables get no blank or bar lines.
-        if self.quiet or not (stderr.is_terminal and _isatty(sys.stderr)):
+        if self.quiet or not self._bars():
             yield lambda n=1: None
             return
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn

@@ -228,9 +228,11 @@ def _find(store, text: str) -> tuple[str, str]:
     t = text.strip()
     for suffix in (".parquet", ".json"):
         t = t.removesuffix(suffix)
+    from wmbench.store.store import PREFIX_RE
+
     head, sep, tail = t.rstrip("/").rpartition("/")
-    if not sep:
-        return store.find(t)
+    if not sep or not PREFIX_RE.fullmatch(tail):
+        return store.find(t if not sep else text)  # the store's own "bad artifact key"
     from wmbench.errors import did_you_mean
     from wmbench.runs.kinds import table_names
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -34,15 +34,12 @@ from wmbench.cli.common import (
 )
 from wmbench.errors import WmbenchError
 
-if TYPE_CHECKING:
-    from rich.table import Table
-
 ModelsFile = Annotated[Path | None, typer.Option(
     "--models-file", help="A models TOML of your own (default: $WMBENCH_MODELS, else "
     "models.toml of $WMBENCH_CONFIGS, ./configs or the package's defaults).")]
 MODEL_CSV = ("model", "key", "status", "arch", "anchor", "curriculum", "seed", "best_epoch",
-             "init_val_loss", "best_val_loss", "wall_s", "weights_sha256", "train_dataset",
-             "val_dataset")
+             "init_val_loss", "best_val_loss", "wall_s", "stack_size", "stack_wall_s",
+             "weights_sha256", "train_dataset", "val_dataset")
 
 
 def _entries(zoo, model: str | None, zoo_group: str | None, curriculum: str | None,
@@ -79,24 +76,36 @@ def model_rows(store, units, statuses) -> list[dict]:
                      "best_epoch": man.get("best_epoch"),
                      "init_val_loss": man.get("init_val_loss"),
                      "best_val_loss": man.get("best_val_loss"), "wall_s": man.get("wall_s"),
+                     **_stack(man),
                      "weights_sha256": man.get("weights_sha256"),
                      "train_dataset": u.inputs["train"], "val_dataset": u.inputs["val"]})
     return rows
 
 
-def _table(rows: list[dict], title: str) -> Table:
-    from rich.table import Table
+def _stack(man: dict) -> dict:
+    """How a checkpoint was trained: alone or in a stack of models trained together
+    (wmbench.learned.train.train_stack: one batched loop), and that stack's wall seconds
+    (each stacked model's ``wall_s`` is its share, the stack's over its size)."""
+    stack = man.get("trained_with")
+    n = len(stack) if isinstance(stack, list) and stack else (1 if man else None)
+    wall = man.get("wall_s")
+    return {"stack_size": n, "stack_wall_s": None if wall is None or n is None else
+            round(wall * n, 3)}
 
-    t = Table(title=escape(title), title_justify="left")
-    for c, j in (("model", "left"), ("curriculum", "left"), ("seed", "right"), ("key", "left"),
-                 ("status", "left"), ("best epoch", "right"), ("init val", "right"),
-                 ("best val", "right"), ("s", "right")):
-        t.add_column(c, justify=j)
-    for r in rows:
-        t.add_row(escape(r["model"]), r["curriculum"], str(r["seed"]), r["key"],
-                  f"[{STYLE.get(r['status'], '')}]{r['status']}[/]", fmt(r["best_epoch"]),
-                  fmt(r["init_val_loss"], 5), fmt(r["best_val_loss"], 5), fmt(r["wall_s"], 1))
-    return t
+
+def _print_table(rows: list[dict], title: str) -> None:
+    from wmbench.cli.fit import Column, print_fitted
+
+    columns = [Column("model", "left", key=True), Column("curriculum", "left"),
+               Column("seed"), Column("key", "left"), Column("status", "left"),
+               Column("best epoch"), Column("init val"), Column("best val"),
+               Column("s (share)"), Column("stack", "left")]
+    print_fitted(escape(title), columns, [
+        [escape(r["model"]), r["curriculum"], str(r["seed"]), r["key"],
+         f"[{STYLE.get(r['status'], '')}]{r['status']}[/]", fmt(r["best_epoch"]),
+         fmt(r["init_val_loss"], 5), fmt(r["best_val_loss"], 5), fmt(r["wall_s"], 1),
+         "-" if not r.get("stack_size") else "alone" if r["stack_size"] == 1 else
+         f"{r['stack_size']} models, {fmt(r['stack_wall_s'], 1)} s"] for r in rows])
 
 
 def default_workers() -> int:
@@ -153,7 +162,11 @@ def train(
     if csv:
         return emit_records_csv(rows, MODEL_CSV)
     if not quiet:
-        stdout.print(_table(rows, f"checkpoints in {store.root}"))
+        _print_table(rows, f"checkpoints in {store.root}")
+        if any((r.get("stack_size") or 0) > 1 for r in rows):
+            stdout.print("stack: models trained together in one batched loop; s (share): "
+                         "the stack's wall seconds over the models in it", style="dim",
+                         highlight=False)
         stderr.print(f"{res.n_cached} cached (cache hit), {res.n_computed} trained "
                      f"in {res.wall_s:.1f} s", highlight=False)
 
@@ -167,8 +180,6 @@ def models(
 ) -> None:
     """List the model zoo, its groups, and which checkpoints the store holds (trained in the
     scenario)."""
-    from rich.table import Table
-
     from wmbench import api
     from wmbench.learned.zoo import load_zoo, models_config
     from wmbench.runs.base import dedupe
@@ -198,15 +209,15 @@ def models(
                           "models_file": used.to_json()})
     if csv:
         return emit_records_csv(rows, (*MODEL_CSV, "scenario", "train_command"))
-    t = Table(title=escape(f"models of {zoo.source} (store {store.root})"), title_justify="left")
-    for c in ("model", "arch", "anchor", "curriculum", "seed", "key", "checkpoint",
-              "best val"):
-        t.add_column(c)
-    for r in rows:
-        style = "green" if r["status"] == "trained" else "yellow"
-        t.add_row(escape(r["model"]), r["arch"], r["anchor"], r["curriculum"], str(r["seed"]),
-                  r["key"], f"[{style}]{r['status']}[/]", fmt(r["best_val_loss"], 5))
-    stdout.print(t)
+    from wmbench.cli.fit import Column, print_fitted
+
+    print_fitted(escape(f"models of {zoo.source} (store {store.root})"), [
+        Column("model", "left", key=True), Column("arch", "left"), Column("anchor", "left"),
+        Column("curriculum", "left"), Column("seed"), Column("key", "left"),
+        Column("checkpoint", "left"), Column("best val")], [
+        [escape(r["model"]), r["arch"], r["anchor"], r["curriculum"], str(r["seed"]), r["key"],
+         f"[{'green' if r['status'] == 'trained' else 'yellow'}]{r['status']}[/]",
+         fmt(r["best_val_loss"], 5)] for r in rows])
     stdout.print("groups: " + "; ".join(f"{g} ({len(zoo.resolve(g))})" for g in zoo.groups),
                  highlight=False)
     missing = [r for r in rows if r["status"] == "missing"]

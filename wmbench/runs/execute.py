@@ -247,9 +247,15 @@ def execute(store, targets: Sequence, *, force: bool = False,
             built[i + 1] = build(i + 1)
 
     failures: list[Failure] = []
+    count = [0, len(pl.todo)]
+
+    def announce(unit, wall: float) -> None:
+        count[0] += 1
+        rep.finished(unit.kind, unit.label, count[0], count[1], wall)
+
     for i, units in enumerate(levels):
         _compute(store, units, build(i), executor, rep, run, failures,
-                 lambda i=i: started(i))
+                 lambda i=i: started(i), announce)
         if failures:
             break
     run.wall_s = time.perf_counter() - t0
@@ -298,7 +304,7 @@ def preflight(store, units: Sequence) -> None:
 
 
 def _compute(store, units, tasks, executor, rep: Reporter, run: Run,
-             failures: list[Failure], started=None) -> None:
+             failures: list[Failure], started=None, announce=None) -> None:
     by_key = {u.key: u for u in units}
     pending: dict[str, list[Output]] = {}
 
@@ -311,8 +317,10 @@ def _compute(store, units, tasks, executor, rep: Reporter, run: Run,
             pending.setdefault(o.unit_key, []).append(o)
             u = by_key[o.unit_key]
             if sum(x.n for x in pending[o.unit_key]) == unit_size(u):
-                _write(store, u, pending.pop(o.unit_key))
+                wall = _write(store, u, pending.pop(o.unit_key))
                 run.status[u.key] = "computed"
+                if announce is not None:
+                    announce(u, wall)
 
     total = sum(t.ticks for t in tasks)
     what = tasks[0].label if len(tasks) == 1 else f"{len(units)} unit(s) in {len(tasks)} task(s)"
@@ -356,12 +364,14 @@ def _run_local(tasks: Sequence, done, tick, workers: int) -> list[Failure]:
     return failures
 
 
-def _write(store, unit, outs: list[Output]) -> None:
+def _write(store, unit, outs: list[Output]) -> float:
+    """Write a unit's tables; its wall seconds."""
     tables, wall, extra = combine(unit, outs)
     meta = {**unit.manifest_extra(), **extra}
     for kind in unit.kinds:  # companions first, the main kind (what makes it "exist") last
         store.write(kind, unit.key, tables[kind], unit.config, unit.inputs, wall_s=wall,
                     extra=meta)
+    return wall
 
 
 @dataclass(frozen=True)
