@@ -168,3 +168,15 @@ def rank_scatter(metrics: str | Sequence[str], target: str = "closedloop_ct",
     fig.suptitle(f"{len(conds)} conditions x {len(specs)} observers, {len(seed_set)} seeds; "
                  "one point per observer and condition")
     return fig
+
+
+def scenario(name: str | Path | None = None):
+    """A scenario's track, start and landmarks (``wmbench scenarios NAME --plot``), its
+    title the preview's numbers (lap length, lap time at the commanded speed)."""
+    sc = api.load(name)
+    path = sc.make_path(sc.steps, batch=1)
+    pv = sc.preview()
+    return F.track(path.xy[0], sc.landmark_xy,
+                   f"{sc.name}: lap {pv['lap_length_m']:.1f} m, {pv['lap_time_s']:.1f} s at "
+                   f"{sc.speed:g} m/s; episode {pv['episode_s']:g} s", closed=path.closed,
+                   heading0=float(path.heading[0, 0]))

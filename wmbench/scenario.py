@@ -193,6 +193,47 @@ class Scenario:
     def columns(self) -> dict[str, Any]:
         return {"scenario": self.name}
 
+    def lap_length(self) -> float:
+        """Length m of one lap of the track (waypoints: the whole curve, one lap of a
+        closed one; a family with ``laps``: the sampled path over its laps)."""
+        if self.path_family == "waypoints":
+            from wmbench.sim.reference import waypoints_length
+
+            v = self.path_values()
+            return waypoints_length(np.asarray(v["points"], dtype=float), bool(v["closed"]),
+                                    bool(v["smooth"]))
+        # samples k = 0..N-1 cover laps (N-1)/N laps: the chords between them (no closing
+        # segment, which a path of a non-whole number of laps would make a shortcut)
+        n = max(self.steps, 2000)
+        path = self.make_path(n, batch=1)
+        laps = float(self.path_numbers().get("laps", 1.0))
+        return float(path.arc[0, -1]) / (laps * (n - 1) / n)
+
+    def preview(self, n_steps: int | None = None) -> dict[str, Any]:
+        """The track at a glance (``wmbench scenarios NAME``): one lap's length, the range
+        of its curvature and the tightest turning radius, a lap's time at the commanded
+        speed, and what an episode of ``n_steps`` (default: the scenario's) covers. Units
+        in the names."""
+        n = int(n_steps or self.steps)
+        path = self.make_path(n, batch=1)
+        k = path.curvature[0]
+        lap = self.lap_length()
+        episode_s = n * self.dt
+        out = {"name": self.name, "family": self.path_family, "lap_length_m": lap,
+               "curvature_min_1_m": float(k.min()), "curvature_max_1_m": float(k.max()),
+               "tightest_radius_m": float(1.0 / max(np.abs(k).max(), 1e-12)),
+               "speed_m_s": self.speed, "lap_time_s": lap / self.speed,
+               "episode_steps": n, "episode_s": episode_s,
+               "laps_per_episode": self.speed * episode_s / lap,
+               "path_speed_mean_m_s": float(path.speed[0].mean()),
+               "path_speed_max_m_s": float(path.speed[0].max()),
+               "path_end": self.path_end, "controller": self.controller,
+               "landmarks": self.K, "sensor_range_m": self.sensor_range}
+        if self.path_family == "waypoints":
+            driven = self.speed * self.dt * n
+            out["track_driven"] = min(1.0, driven / lap)
+        return out
+
 
 # ---------------------------------------------------------------------------- parsing
 def _num(where: str, v: Any, lo: float | None = None, hi: float | None = None,
@@ -448,10 +489,30 @@ def check_feasible(s: Scenario) -> None:
                 (right, -w_lo, "right")
             raise WmbenchError(f"{where}: {what} needs {need:.3g} rad/s turning {side}, "
                                f"beyond the turn-rate limit {lim:g} rad/s: infeasible")
+    if s.path_family == "waypoints":
+        _check_lap(s, where)
     d = np.linalg.norm(path.xy[0][:, None, :] - s.landmark_xy[None], axis=-1)
     if not (d <= s.sensor_range).any():
         raise WmbenchError(f"{where}: no landmark is within the sensing range "
                            f"({s.sensor_range:g} m) of any point of the path")
+
+
+def _check_lap(s: Scenario, where: str) -> None:
+    """A waypoint track longer than the episode drives would be cut where the episode ends
+    (the path's samples follow the track at the commanded speed): say so, with the fix.
+    Two samples of slack (2 speed dt): a track within that is driven to its end."""
+    lap = s.lap_length()
+    step = s.speed * s.dt
+    driven = step * s.steps
+    if driven >= lap - 2 * step:
+        return
+    need = math.ceil(lap / step)
+    what = "one lap of the closed track" if s.path_values().get("closed") else "the track"
+    raise WmbenchError(
+        f"{where}: {what} is {lap:.1f} m ({lap / s.speed:.1f} s at {s.speed:g} m/s), but the "
+        f"{s.steps}-step episode lasts {s.steps * s.dt:g} s and drives {driven:.1f} m: the path "
+        f"would be cut at {100 * driven / lap:.0f}% of it; set [scenario] steps to {need} or "
+        f"more (or speed to {lap / (s.steps * s.dt):.3g} m/s)")
 
 
 # ---------------------------------------------------------------------------- loading

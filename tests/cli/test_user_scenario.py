@@ -106,3 +106,39 @@ def test_unknown_scenario_name_and_missing_file(tmp_path):
     assert "unknown scenario 'moon'; known: closed-lap, figure8-fast, paper" in line
     line = one_error_line(wm(tmp_path, "simulate", "--scenario", str(tmp_path / "no.toml")))
     assert "scenario file not found" in line
+
+
+def test_a_waypoint_lap_longer_than_the_episode_is_an_error_not_a_cut(tmp_path, user_dir):
+    """220 steps at 1 m/s drive the 21.7 m kidney; 120 steps would stop at 55% of it: the
+    scenario is refused with the numbers and the fix, never silently cut."""
+    p = _edit(user_dir, "steps = 220 ", "steps = 120 ")
+    line = one_error_line(wm(tmp_path / "s", "closedloop", "-s", str(p), "-o", "dr",
+                             "--seeds", "2"))
+    assert "one lap of the closed track is 21.7 m (21.7 s at 1 m/s)" in line, line
+    assert "the 120-step episode lasts 12 s and drives 12.0 m" in line
+    assert "cut at 55% of it; set [scenario] steps to 218 or more" in line
+
+
+def test_scenarios_name_previews_the_track(tmp_path, user_dir):
+    import math
+
+    j = _json(wm(tmp_path / "s", "scenarios", "racetrack", "--json"))
+    pv = j["preview"]
+    assert pv["lap_length_m"] == pytest.approx(2 * 4.0 + 2 * math.pi * 1.5, rel=1e-4)
+    assert pv["curvature_max_1_m"] == pytest.approx(1 / 1.5, rel=1e-6)
+    assert pv["tightest_radius_m"] == pytest.approx(1.5, rel=1e-6)
+    assert pv["lap_time_s"] == pytest.approx(pv["lap_length_m"] / j["speed"])
+    assert pv["laps_per_episode"] == pytest.approx(j["speed"] * j["steps"] * j["dt"]
+                                                   / pv["lap_length_m"])
+    assert j["path"]["family"] == "racetrack" and j["key"]  # the definition is still there
+    png = tmp_path / "track.png"
+    r = wm(tmp_path / "s", "scenarios", "racetrack", "--plot", str(png))
+    assert r.exit_code == 0, r.output
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = r.stdout.replace("\n", " ")
+    assert "one lap 17.42 m" in text and "tightest radius 1.50 m" in text
+    assert "17.4 s at 1 m/s" in text
+    kidney = _json(wm(tmp_path / "s", "scenarios", str(user_dir / "kidney.toml"), "--json"))
+    assert kidney["preview"]["track_driven"] == 1.0
+    line = one_error_line(wm(tmp_path / "s", "scenarios", "--plot", str(png)))
+    assert "--plot draws one scenario" in line

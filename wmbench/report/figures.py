@@ -687,3 +687,26 @@ def trajectory(path_xy: np.ndarray | None, runs: dict[str, tuple[np.ndarray, np.
     ax.grid(alpha=0.3)
     legend(fig, [ax], ncols=3 if true_xy is None else 2)
     return fig
+
+
+@styled
+def track(path_xy: np.ndarray, landmarks: np.ndarray, title: str, closed: bool = True,
+          heading0: float | None = None) -> Figure:
+    """A scenario's track (N, 2) m, its start (a triangle pointing along ``heading0``) and
+    its landmarks (K, 2): ``wmbench scenarios NAME --plot``."""
+    fig, (ax,) = _fig(1, 1, 4.6, 3.8)
+    p = np.vstack([path_xy, path_xy[:1]]) if closed else np.asarray(path_xy)
+    ax.plot(p[:, 0], p[:, 1], "-", color="#555555", lw=1.6, label="track")
+    x0, y0 = path_xy[0]
+    ax.plot([x0], [y0], marker=(3, 0, np.degrees(heading0 or 0.0) - 90), ms=9,
+            color=ACCENT[1], ls="none", label="start")
+    if len(landmarks):
+        ax.plot(landmarks[:, 0], landmarks[:, 1], "s", ms=5, color=ACCENT[0], ls="none",
+                label="landmarks")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    legend(fig, [ax], ncols=3)
+    return fig
