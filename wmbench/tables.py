@@ -1,5 +1,7 @@
 """Plain tables as text: CSV and LaTeX (booktabs), one implementation for every command
-and the report (``--csv``, ``--latex``, report/tables/*.csv|tex). No I/O."""
+and the report (``--csv``, ``--latex``, report/tables/*.csv|tex), and the report's
+cells (:class:`Num`, :class:`Name`): numbers formatted only where they are shown, at
+full precision in CSV. No I/O."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ import io
 import math
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 _LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
@@ -65,23 +68,138 @@ def to_latex(columns: Sequence[str], rows: Sequence[Sequence[Any]], caption: str
     return "\n".join(lines)
 
 
-# ------------------------------------------------------------------ report cells as columns
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_PARTS = re.compile(rf"^(?P<value>{_NUM}(?:/\d+)?)(?: ± (?P<ci95>{_NUM}))?"
-                    rf"(?: \[(?P<lo>{_NUM}), (?P<hi>{_NUM})\])?"
-                    rf"(?: \(paper (?P<paper>{_NUM}|-)\))?$")
-_SUFFIX = {"ci95": " ±95%", "lo": " lo", "hi": " hi", "paper": " (paper)"}
-MISSING = ("", "-")
+# ------------------------------------------------------------------ report cells
+@dataclass(frozen=True)
+class Num:
+    """A number of a report table: the value at full precision and what qualifies it (a
+    95% half-width ``ci95``, an interval ``lo``..``hi``, a denominator ``of``, the paper's
+    value ``paper``); ``str()`` is the text HTML, Markdown and LaTeX show (``digits``
+    decimals; ``pct``: a fraction shown as a percentage; ``signed``: with its sign;
+    ``count``: a count, its interval in whole counts rounded outward), :func:`csv_columns`
+    the full-precision CSV columns."""
+
+    value: float | int | None
+    digits: int = 3
+    ci95: float | None = None
+    lo: float | None = None
+    hi: float | None = None
+    of: int | None = None
+    paper: float | None = None
+    pct: bool = False
+    signed: bool = False
+    count: bool = False
+
+    def _f(self, v: float | int | None, bound: str = "") -> str:
+        if v is None or (isinstance(v, float) and not math.isfinite(v)):
+            return "-"
+        if self.count or (isinstance(v, int) and not self.pct):
+            if bound:
+                v = math.floor(v + 1e-9) if bound == "lo" else math.ceil(v - 1e-9)
+            return f"{v:+g}" if self.signed else f"{v:g}"
+        x = 100 * v if self.pct else v
+        text = f"{x:+.{self.digits}f}" if self.signed else f"{x:.{self.digits}f}"
+        return text + ("%" if self.pct else "")
+
+    def __str__(self) -> str:
+        if self.value is None or (isinstance(self.value, float) and
+                                  not math.isfinite(self.value)):
+            text = "-"
+        else:
+            text = self._f(self.value) + (f"/{self.of}" if self.of is not None else "")
+        if text != "-" and self.ci95 is not None and math.isfinite(self.ci95):
+            text += f" ± {self._f(self.ci95)}"
+        if text != "-" and self.lo is not None and self.hi is not None:
+            text += f" [{self._f(self.lo, 'lo')}, {self._f(self.hi, 'hi')}]"
+        if self.paper is not None:
+            text += f" (paper {self._f(self.paper)})"
+        return text
 
 
-def unique_columns(columns: Sequence[str]) -> list[str]:
-    """Column names made unique for a CSV header: a repeated name (the report's
-    ``paper`` after each measured column) becomes ``<previous column> (<name>)``."""
-    counts: dict[str, int] = {}
-    for c in columns:
-        counts[c] = counts.get(c, 0) + 1
-    return _distinct([c if counts[c] == 1 or i == 0 else f"{columns[i - 1]} ({c})"
-                      for i, c in enumerate(columns)])
+@dataclass(frozen=True)
+class Name:
+    """A name shown by its display form (an observer: ``GRU-EKF†``) and kept as its id
+    (``gru_ekf+lb``) in CSV."""
+
+    id: str
+    shown: str
+
+    def __str__(self) -> str:
+        return self.shown
+
+
+_UNIT = re.compile(r"^(?P<name>.*?)\s*\((?P<unit>[^()]*)\)$")
+_ASCII = {"ρ": "rho", "σ": "sigma", "†": "+lb", "±": "+-", "Δ": "delta", "→": "->", "−": "-"}
+
+
+def _plain(text: str) -> str:
+    for k, v in _ASCII.items():
+        text = text.replace(k, v)
+    return " ".join(text.split())
+
+
+def _header(header: str, part: str, cell: Num) -> str:
+    """A CSV column name with its unit last: ``cross-track RMSE (m)`` + ``95% half-width``
+    -> ``cross-track RMSE 95% half-width (m)``; percentages ``(%)``, counts ``(count)``."""
+    m = _UNIT.match(_plain(header))
+    name, unit = (m["name"], m["unit"]) if m else (_plain(header), "")
+    if cell.pct:
+        unit = "%"
+    elif cell.count and not unit:
+        unit = "count"
+    if part == "of":
+        name, unit = f"{name}: out of", "count"
+    label = f"{name} {part}".strip() if part not in ("", "of") else name
+    return f"{label} ({unit})" if unit else label
+
+
+def csv_columns(columns: Sequence[str], rows: Sequence[Sequence[Any]]
+                ) -> tuple[list[str], list[list[Any]]]:
+    """A report table as CSV columns and rows: a column of :class:`Num` becomes one column
+    per quantity it holds, each a full-precision number (the value; ``95% half-width``,
+    ``lo``, ``hi``, ``out of``, ``paper`` where any cell has one), its header carrying
+    the unit; a percentage is in percent; a :class:`Name` is its id; text stays text.
+    A ``paper`` column (the paper's value of the column before it) is named after that
+    column: ``cross-track RMSE, paper (m)``."""
+    parts = ("", "95% half-width", "lo", "hi", "of", "paper")
+    attr = {"": "value", "95% half-width": "ci95", "lo": "lo", "hi": "hi", "of": "of",
+            "paper": "paper"}
+    out_cols: list[str] = []
+    plan: list[tuple[int, str | None]] = []
+    for j, c in enumerate(columns):
+        cells = [r[j] for r in rows]
+        nums = [x for x in cells if isinstance(x, Num)]
+        head = c
+        if c.startswith("paper") and j > 0 and c == "paper":
+            m = _UNIT.match(_plain(columns[j - 1]))
+            head = (f"{m['name']}, paper ({m['unit']})" if m else
+                    f"{_plain(columns[j - 1])}, paper")
+        if nums:
+            proto = nums[0]
+            for part in parts:
+                if part == "" or any(getattr(n, attr[part]) is not None for n in nums):
+                    out_cols.append(_header(head, part, proto))
+                    plan.append((j, part))
+        else:
+            out_cols.append(_plain(head))
+            plan.append((j, None))
+    out_rows = []
+    for r in rows:
+        line: list[Any] = []
+        for j, part in plan:
+            v = r[j]
+            if part is None:
+                line.append(v.id if isinstance(v, Name) else
+                            None if v is None or str(v) in ("", "-") else str(v))
+                continue
+            if not isinstance(v, Num):
+                line.append(None)
+                continue
+            x = getattr(v, attr[part])
+            if v.pct and part not in ("of",) and x is not None:
+                x = 100 * x
+            line.append(x)
+        out_rows.append(line)
+    return _distinct(out_cols), out_rows
 
 
 def _distinct(names: Sequence[str]) -> list[str]:
@@ -93,36 +211,3 @@ def _distinct(names: Sequence[str]) -> list[str]:
             name = f"{n} {i}"
         out.append(name)
     return out
-
-
-def split_cells(columns: Sequence[str], rows: Sequence[Sequence[Any]]
-                ) -> tuple[list[str], list[list[Any]]]:
-    """A table of display cells as machine-readable columns: a column whose cells are
-    all numbers with extras (``0.12 ± 0.01``, ``0.9 [0.8, 0.95]``, ``1.2 ± 0.1 (paper
-    1.1)``) becomes one column per number (``X``, ``X ±95%``, ``X lo``, ``X hi``,
-    ``X (paper)``); ``-`` becomes an empty cell. Other cells are kept as they are."""
-    columns = unique_columns(columns)
-    plan: list[list[str] | None] = []
-    for j in range(len(columns)):
-        cells = [str(r[j]) for r in rows if r[j] is not None and str(r[j]) not in MISSING]
-        ms = [m for m in (_PARTS.match(c) for c in cells) if m is not None]
-        if not cells or len(ms) != len(cells):  # some cell is not a number with extras
-            plan.append(None)
-            continue
-        extra = [k for k in _SUFFIX if any(m[k] is not None for m in ms)]
-        plan.append(["value", *extra] if extra else None)
-    out_cols: list[str] = []
-    for c, p in zip(columns, plan, strict=True):
-        out_cols += [c] if p is None else [c if k == "value" else c + _SUFFIX[k] for k in p]
-    out_rows = []
-    for r in rows:
-        row: list[Any] = []
-        for v, p in zip(r, plan, strict=True):
-            blank = v is None or str(v) in MISSING
-            if p is None:
-                row.append(None if blank else v)
-                continue
-            m = None if blank else _PARTS.match(str(v))
-            row += [None if m is None or m[k] in (None, "-") else m[k] for k in p]
-        out_rows.append(row)
-    return _distinct(out_cols), out_rows

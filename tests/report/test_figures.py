@@ -99,17 +99,68 @@ def test_modes_one_quantity_per_axis():
     assert_no_empty_panel(fig)
 
 
-def test_ksweep_legend_covers_both_axes():
-    rows = [{"k_label": k, "rho": r, "top1_failures": t, "n_conditions": 24}
+def test_ksweep_axis_fits_the_data_and_shows_intervals():
+    """rho on an axis that spans the data (0.76-0.90, not -1..1), top-1 failures below it on
+    the same k, whiskers over the intervals (counts in whole counts), one legend."""
+    rows = [{"k_label": k, "rho": r, "rho_lo": r - 0.03, "rho_hi": r + 0.01,
+             "top1_failures": t, "top1_failures_lo": t - 1.6, "top1_failures_hi": t + 0.2,
+             "n_conditions": 24}
             for k, r, t in (("1", 0.9, 5), ("5", 0.8, 19), ("inf", 0.77, 18))]
-    fig = F.agreement_vs_k(rows, "H = 20")
+    fig = F.agreement_vs_k(rows, "H = 20", "95% interval")
     texts = legend_texts(fig)
-    assert len(texts) == 2 and any("rho" in t for t in texts) and \
-        any("top-1" in t for t in texts)
+    assert len(texts) == 3 and any("rho" in t for t in texts) and \
+        any("top-1" in t for t in texts) and "95% interval" in texts
     ax, ax2 = fig.axes
+    lo, hi = ax.get_ylim()
+    assert 0.70 < lo < 0.74 and 0.91 < hi < 0.95, (lo, hi)
     assert ax2.get_ylabel().startswith("top-1 failures") and "rho" in ax.get_ylabel()
-    assert [t.get_text() for t in ax.get_xticklabels()] == ["1", "5", r"$\infty$"]
+    assert ax2.get_ylim() == (0.0, 24.0)
+    assert [t.get_text() for t in ax2.get_xticklabels()] == ["1", "5", r"$\infty$"]
+    # whiskers: the count interval [3.4, 5.2] of k=1 drawn as whole counts [3, 6]
+    segs = [seg for c in ax2.collections for seg in c.get_segments()]
+    assert any(np.allclose([seg[0][1], seg[1][1]], [3.0, 6.0]) for seg in segs), segs
+    assert any(len(c.get_segments()) == 3 for c in ax.collections)  # rho whiskers
     assert_legends_clear_of_axes(fig)
+    bare = F.agreement_vs_k([{k: v for k, v in r.items() if not k.endswith(("_lo", "_hi"))}
+                             for r in rows], "H = 20")
+    assert len(legend_texts(bare)) == 2
+
+
+def test_observers_differ_by_more_than_colour():
+    """Every primary observer its own marker (no two share one, whatever their colour);
+    a curriculum variant is dashed with a hollow marker of its base model's shape; the
+    palette is Okabe & Ito's colour-blind-safe one."""
+    base = ["dr", "ekf", "gru_dr", "ssm_dr", "gru_ekf", "ssm_ekf"]
+    lk = F.looks(base + ["gru_ekf+lb", "ssm_ekf+lb"])
+    assert len({lk[o].marker for o in base}) == len(base)
+    assert {lk[o].color for o in base} <= {"#999999", "#000000", "#E69F00", "#D55E00",
+                                           "#0072B2", "#009E73"}
+    for o in ("gru_ekf", "ssm_ekf"):
+        v = lk[f"{o}+lb"]
+        assert v.marker == lk[o].marker and v.ls == "--" and not v.filled and v.mfc == "white"
+    # a figure draws them so
+    rows = [{"observer": o, "x": x, "mean": 0.1 + x, "ci95": 0.01} for o in base
+            for x in (1.0, 2.0)]
+    fig = F.lines_by_x(rows, base, "x", "y", "t")
+    markers = {ln.get_label(): ln.get_marker() for ln in fig.axes[0].lines}
+    assert len(set(markers.values())) == len(base)
+
+
+def test_growth_bands_and_matched_bars_whiskers():
+    curves = {"ekf": ([1, 2, 3], [0.1, 0.2, 0.3], [0.08, 0.15, 0.2], [0.12, 0.26, 0.4]),
+              "dr": ([1, 2, 3], [1.0, 1.1, 1.2])}
+    fig = F.growth([{"title": "t", "curves": curves}])
+    ax = data_axes(fig)[0]
+    assert len(ax.collections) == 1  # one band: the curve that has an interval
+    fig = F.bars(["nominal", "compound"], {"ekf": [0.2, 2.0], "gru_ekf+lb": [0.18, 1.9]},
+                 "m", "t", errors={"ekf": ([0.1, 1.0], [0.3, 3.0]),
+                                   "gru_ekf+lb": ([-0.5, 1.0], [0.4, 2.5])}, log=True)
+    ax = data_axes(fig)[0]
+    segs = [seg for c in ax.collections for seg in c.get_segments()]
+    assert len(segs) == 4 and all(seg[0][1] > 0 for seg in segs)  # clamped on a log axis
+    fig = F.metric_bars(["a", "b"], [("rho", [0.9, 0.7], ([0.85, 0.6], [0.95, 0.75])),
+                                      ("regret (m)", [0.01, 0.05], None)])
+    assert sum(len(c.get_segments()) for c in data_axes(fig)[0].collections) == 2
 
 
 def test_sweeps_leave_no_empty_panel():

@@ -41,3 +41,38 @@ def test_heldout_plot_needs_splits():
         heldout_plot(_result(splits=0))
     assert [family(n) for n in ("replay_lat", "rollout_pos_H5_k1", "policy_pos_H20", "x")] \
         == ["replay", "rollout", "policy", "other"]
+
+
+def test_condition_regret_matches_the_statistics():
+    """The per-condition regret a profile is drawn from averages to the leaderboard's mean
+    regret (on the data and in every seed resample), and its share of zeros is top-1
+    accuracy."""
+    res = _result()
+    i_mean, i_acc = res.statistics.index("regret_mean"), res.statistics.index("top1_acc")
+    assert res.regret.shape == (4, 8) and res.regret_replicates.shape == (100, 4, 8)
+    np.testing.assert_allclose(res.regret.mean(-1), res.point[:, i_mean], atol=1e-12)
+    np.testing.assert_allclose((res.regret == 0).mean(-1), res.point[:, i_acc], atol=1e-12)
+    np.testing.assert_allclose(res.regret_replicates.mean(-1), res.replicates[:, :, i_mean],
+                               atol=1e-12)
+
+
+def test_performance_profile_and_aggregate_view():
+    from wmbench.report.proxy_figures import AGGREGATES, performance_profile
+
+    res = _result()
+    fig = performance_profile(res, top=2)
+    ax = fig.axes[0]
+    labels = [ln.get_label() for ln in ax.lines]
+    best = [res.scores[m] for m in res.order[:2]]
+    assert [lb.removesuffix(" (baseline)") for lb in labels[:2]] == best
+    assert sum(lb.endswith(" (baseline)") for lb in labels) == 1
+    # a profile: non-decreasing from top-1 accuracy at tau = 0 to 1 at the largest regret
+    first = ax.lines[0].get_ydata()
+    m = res.order[0]
+    assert first[0] == pytest.approx((res.regret[m] == 0).mean())
+    assert np.all(np.diff(first) >= 0) and first[-1] == 1.0
+    assert len(ax.collections) == len(labels)  # one band each
+    assert len({(ln.get_linestyle(), ln.get_marker()) for ln in ax.lines}) == len(labels)
+    agg = interval_plot(res, stats=AGGREGATES)
+    assert [a.get_xlabel() for a in agg.axes] == [
+        "median regret (m)", "mean regret (m)", "CVaR-20% regret (m)", "top-1 accuracy"]

@@ -36,6 +36,9 @@ class StudyData:
     tseed: int = 0
     threads: int = 1  # for the proxy leaderboard's reads
     used: dict[str, list[str]] = field(default_factory=dict)  # table id -> artifact keys
+    # table id -> what makes its artifacts: a unit's Command (merged into the fewest command
+    # lines, wmbench.runs.base.merge_commands) or a command's text
+    cmds: dict[str, list] = field(default_factory=dict)
     _ranks: dict = field(default_factory=dict, repr=False)  # tag -> RankRun
 
     @property
@@ -89,7 +92,19 @@ class StudyData:
         except MissingInputs as e:
             raise self._missing(e) from None
         self.used.setdefault(tag, []).extend(u.key for u in units)
+        self.cmds.setdefault(tag, []).extend(u.cli() or u.command() for u in units)
         return units
+
+    def keys(self, *tags: str) -> list[str]:
+        """The artifact keys the tables ``tags`` read, each once, in order."""
+        return list(dict.fromkeys(k for t in tags for k in self.used.get(t, [])))
+
+    def commands(self, *tags: str) -> list[str]:
+        """The command lines that make what ``tags`` read: runnable as printed, the fewest
+        (units that differ only in their observers or conditions share one)."""
+        from wmbench.runs.base import merge_commands
+
+        return merge_commands([c for t in tags for c in self.cmds.get(t, [])])
 
     def files(self, units) -> list[str]:
         return [str(self.store.ref(u.kind, u.key).path) for u in units]
@@ -123,18 +138,50 @@ class StudyData:
             out[r["observer"]][r["seed"]] = r["value"]
         return {n: np.asarray(v, dtype=float) for n, v in out.items()}
 
-    def growth(self, obs: str, cond: str, H: int, k: int | None, tag: str) -> dict:
-        """observer -> (h list, position RMSE list) pooled over forks and seeds."""
+    def growth(self, obs: str, cond: str, H: int, k: int | None, tag: str,
+               boot: int = 0) -> dict:
+        """observer -> (h list, position RMSE list) pooled over forks and seeds; with
+        ``boot`` seed resamples, (h, rmse, lo, hi): the 2.5-97.5% range of the pooled RMSE
+        over resampled seeds (the same draws for every observer and h; the study's
+        boot_seed)."""
         specs = self.specs(obs)
         units = self.need(requests.rollouts(specs, self.conds(cond), self.seed_set, self.ep(),
                                             [(H, k)]), tag)
         rows = run_sql("growth", {"files": self.files(units),
                                   "observers": [s.name for s in specs]})
-        out: dict[str, tuple[list, list]] = {}
+        out: dict[str, tuple] = {}
         for r in rows.to_pylist():
             h, e = out.setdefault(r["observer"], ([], []))
             h.append(r["h"])
             e.append(r["pos_rmse_m"])
+        if boot <= 0:
+            return out
+        bands = self._growth_bands(units, H, boot)
+        return {o: (h, e, [bands[o][0][i - 1] for i in h], [bands[o][1][i - 1] for i in h])
+                if o in bands else (h, e) for o, (h, e) in out.items()}
+
+    def _growth_bands(self, units, H: int, boot: int) -> dict[str, tuple[list, list]]:
+        """Per observer, the 2.5% and 97.5% quantiles over ``boot`` seed resamples of the
+        pooled RMSE at each h = 1..H (sqrt of the fork-weighted mean MSE)."""
+        from wmbench.stats.intervals import percentile_interval
+        from wmbench.stats.rank import seed_resample_counts_from
+
+        S = self.seeds
+        counts = seed_resample_counts_from(np.random.default_rng([self.study.boot_seed, 7]),
+                                           1, S, boot)[:, 0]  # (R, S)
+        out = {}
+        for u in units:
+            t = self.store.read(u.kind, u.key, columns=["seed", "h", "n_forks", "pos_mse_m2"])
+            seed, h = t.column("seed").to_numpy(), t.column("h").to_numpy()
+            w = np.zeros((S, H))
+            m = np.zeros((S, H))
+            w[seed, h - 1] = t.column("n_forks").to_numpy()
+            m[seed, h - 1] = t.column("pos_mse_m2").to_numpy()
+            num, den = counts @ (w * m), counts @ w  # (R, H)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rmse = np.sqrt(num / den)
+            lo, hi = zip(*(percentile_interval(rmse[:, j]) for j in range(H)), strict=True)
+            out[u.observer.name] = (list(lo), list(hi))
         return out
 
     def rollout_scores(self, obs: str, conds: str, H: int, k: int | None, tag: str) -> list[dict]:
@@ -147,6 +194,7 @@ class StudyData:
         """The study's rank table ``tag`` (see wmbench.study.rank_specs) at this seed."""
         if tag in self._ranks:
             self.used.setdefault(tag, []).append(self._ranks[tag].key)
+            self.cmds.setdefault(tag, []).append(self._ranks[tag].unit.cli())
             return self._ranks[tag]
         spec = next((r for r in rank_specs(self.study) if r.tag == tag), None)
         if spec is None:
@@ -157,6 +205,7 @@ class StudyData:
             raise self._missing(e) from None
         self._ranks[tag] = run
         self.used.setdefault(tag, []).append(run.key)
+        self.cmds.setdefault(tag, []).append(run.unit.cli())
         return run
 
     def proxies(self, tag: str):

@@ -26,12 +26,17 @@ from matplotlib.ticker import LogFormatter, MaxNLocator
 
 from wmbench.report import names as N
 
+# Okabe & Ito's colour-blind-safe palette; every base model also has its own marker, so
+# no two observers are told apart by colour alone (a reader with a colour-vision
+# deficiency, a greyscale print)
 PALETTE = {
-    "dr": "#7f7f7f", "ekf": "#000000", "gru_dr": "#ff7f0e", "ssm_dr": "#d62728",
-    "gru_ekf": "#1f77b4", "ssm_ekf": "#2ca02c",
+    "dr": "#999999", "ekf": "#000000", "gru_dr": "#E69F00", "ssm_dr": "#D55E00",
+    "gru_ekf": "#0072B2", "ssm_ekf": "#009E73",
 }
-EXTRA = ["#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
-ACCENT = ("#1f77b4", "#d62728")  # a figure's two quantities (twin axes)
+MARKERS = {"dr": "v", "ekf": "o", "gru_dr": "^", "ssm_dr": "s", "gru_ekf": "D",
+           "ssm_ekf": "P"}
+EXTRA = ["#CC79A7", "#56B4E9", "#F0E442", "#882255", "#44AA99"]
+ACCENT = ("#0072B2", "#D55E00")  # a figure's two quantities
 
 STYLE = {"font.size": 9, "axes.titlesize": 9.5, "axes.labelsize": 9, "legend.fontsize": 8,
          "xtick.labelsize": 8, "ytick.labelsize": 8, "legend.frameon": False,
@@ -306,12 +311,19 @@ class Look:
     ls: str = "-"
     hatch: str = ""
     marker: str = "o"
+    filled: bool = True  # a variant's marker is hollow
+
+    @property
+    def mfc(self) -> str:
+        """The marker's face colour: the line's, or white for a hollow one."""
+        return self.color if self.filled else "white"
 
 
-# curriculum / ablation variants: (shade: + lighter, - darker), line style, hatch, marker
-_VARIANTS = {"lb": (0.5, "--", "///", "s"), "std300": (-0.35, "-.", "...", "^"),
-             "dm300": (0.25, ":", "xxx", "v"), "nosel": (-0.35, "-.", "\\\\\\", "D"),
-             "nomask": (0.45, ":", "ooo", "P")}
+# curriculum / ablation variants: (shade: + lighter, - darker), line style, hatch; the
+# base model keeps its marker (hollow for a variant), so colour is never the only cue
+_VARIANTS = {"lb": (0.5, "--", "///"), "std300": (-0.35, "-.", "..."),
+             "dm300": (0.25, ":", "xxx"), "nosel": (-0.35, "-.", "\\\\\\"),
+             "nomask": (0.45, ":", "ooo")}
 _MARKERS = "os^vDP*Xh"
 
 
@@ -326,13 +338,14 @@ def look(observer: str) -> Look:
     """The canonical look of an observer: its base model's colour, shaded per variant."""
     p = N.parts(observer) or {"base": observer, "ablation": "", "curriculum": ""}
     base = p["base"]
-    c = PALETTE.get(base, EXTRA[sum(map(ord, base)) % len(EXTRA)])
-    lk = Look(c)
+    h = sum(map(ord, base))
+    c = PALETTE.get(base, EXTRA[h % len(EXTRA)])
+    lk = Look(c, marker=MARKERS.get(base, _MARKERS[h % len(_MARKERS)]))
     for v in (p["ablation"], p["curriculum"]):
         if v:
-            amt, ls, hatch, marker = _VARIANTS.get(v, (0.3, "--", "+++", "X"))
+            amt, ls, hatch = _VARIANTS.get(v, (0.3, "--", "+++"))
             lk = Look(shade(lk.color, amt) if base != "ekf" or amt > 0 else "#555555", ls,
-                      lk.hatch + hatch, marker)
+                      lk.hatch + hatch, lk.marker, filled=False)
     return lk
 
 
@@ -344,12 +357,12 @@ def looks(observers: Sequence[str]) -> dict[str, Look]:
     for o in observers:
         lk = look(o)
         i = 0
-        while (lk.color, lk.ls, lk.hatch) in seen:
+        while (lk.color, lk.ls, lk.hatch, lk.marker) in seen:
             i += 1
             amt = (0.3 if i % 2 else -0.3) * math.ceil(i / 2) / 1.5
             lk = replace(look(o), color=shade(look(o).color, max(-0.8, min(0.8, amt))),
                          marker=_MARKERS[i % len(_MARKERS)])
-        seen.add((lk.color, lk.ls, lk.hatch))
+        seen.add((lk.color, lk.ls, lk.hatch, lk.marker))
         out[o] = lk
     return out
 
@@ -448,8 +461,8 @@ def sweeps(rows: Sequence[dict], observers: Sequence[str],
             x = np.array([p[0] for p in pts])
             m = np.array([p[1]["mean"] for p in pts])
             ci = np.array([p[1]["ci95"] or 0.0 for p in pts])
-            ax.plot(x, m, lk[o].ls, marker=lk[o].marker, ms=3.5, color=lk[o].color,
-                    label=N.observer(o))
+            ax.plot(x, m, lk[o].ls, marker=lk[o].marker, ms=4, color=lk[o].color,
+                    mfc=lk[o].mfc, label=N.observer(o))
             ax.fill_between(x, *_log_band(m, ci), color=lk[o].color, alpha=0.15, lw=0)
         ax.set_xlabel(N.axis(axis))
         ax.set_ylabel(metric_label)
@@ -471,8 +484,8 @@ def proxy_scatter(panels: Sequence[dict], ylabel: str = "closed-loop cross-track
     for ax, p in zip(axes, panels, strict=False):
         for o in dict.fromkeys(pt[0] for pt in p["points"]):
             xy = np.array([(x, y) for ob, x, y in p["points"] if ob == o], dtype=float)
-            ax.scatter(xy[:, 0], xy[:, 1], s=16, color=lk[o].color, marker=lk[o].marker,
-                       label=N.observer(o), alpha=0.85, lw=0)
+            ax.scatter(xy[:, 0], xy[:, 1], s=18, marker=lk[o].marker, label=N.observer(o),
+                       alpha=0.9, facecolors=lk[o].mfc, edgecolors=lk[o].color, lw=0.9)
         pts = np.array([(x, y) for _, x, y in p["points"]], dtype=float)
         _log_axis(ax, "x" * bool(np.all(pts[:, 0] > 0)) + "y" * bool(np.all(pts[:, 1] > 0)))
         ax.set_xlabel(p["xlabel"])
@@ -488,14 +501,22 @@ def proxy_scatter(panels: Sequence[dict], ylabel: str = "closed-loop cross-track
 @styled
 def growth(panels: Sequence[dict], dt: float = 0.1,
            ylabel: str = "position RMSE over forks (m)") -> Figure:
-    """Error growth with horizon: panels of {title, curves: {observer: (h, rmse)}}."""
+    """Error growth with horizon: panels of {title, curves: {observer: (h, rmse) or
+    (h, rmse, lo, hi)}}; a band from lo to hi where given (an interval over resampled
+    seeds), a marker every few steps (each observer its own)."""
     panels = [p for p in panels if p["curves"]]
     fig, axes = _fig(1, max(len(panels), 1), 4.2 * max(len(panels), 1) + 0.3, 3.6)
     obs = list(dict.fromkeys(o for p in panels for o in p["curves"]))
     lk = looks(obs)
     for ax, p in zip(axes, panels, strict=False):
-        for o, (h, e) in p["curves"].items():
-            ax.plot(np.asarray(h) * dt, e, lk[o].ls, color=lk[o].color, label=N.observer(o))
+        for o, curve in p["curves"].items():
+            h, e = np.asarray(curve[0]) * dt, np.asarray(curve[1], dtype=float)
+            ax.plot(h, e, lk[o].ls, color=lk[o].color, marker=lk[o].marker, ms=3.5,
+                    mfc=lk[o].mfc, markevery=max(1, len(h) // 6), label=N.observer(o))
+            if len(curve) == 4:
+                lo, hi = (np.asarray(v, dtype=float) for v in curve[2:])
+                ax.fill_between(h, np.maximum(lo, e * 0.05), hi, color=lk[o].color,
+                                alpha=0.15, lw=0)
         ax.set_xlabel("rollout horizon (s)")
         ax.set_ylabel(ylabel)
         ax.set_title(p["title"])
@@ -516,8 +537,8 @@ def lines_by_x(rows: Sequence[dict], observers: Sequence[str], xlabel: str,
         if not pts:
             continue
         x, m, ci = (np.array(v) for v in zip(*pts, strict=True))
-        ax.plot(x, m, lk[o].ls, marker=lk[o].marker, ms=3.5, color=lk[o].color,
-                label=N.observer(o))
+        ax.plot(x, m, lk[o].ls, marker=lk[o].marker, ms=4, color=lk[o].color,
+                mfc=lk[o].mfc, label=N.observer(o))
         band = _log_band(m, ci) if log else (m - ci, m + ci)
         ax.fill_between(x, *band, color=lk[o].color, alpha=0.15, lw=0)
     ax.set_xlabel(xlabel)
@@ -531,29 +552,47 @@ def lines_by_x(rows: Sequence[dict], observers: Sequence[str], xlabel: str,
 
 
 @styled
-def agreement_vs_k(rows: Sequence[dict], title: str) -> Figure:
-    """rows: k_label, rho, top1_failures, n_conditions -> rho (line, left axis) and
-    top-1 failures (bars, right axis) vs k."""
-    fig, (ax,) = _fig(1, 1, 5.6, 3.8)
+def agreement_vs_k(rows: Sequence[dict], title: str, interval: str = "") -> Figure:
+    """rows: k_label, rho, top1_failures, n_conditions (and rho_lo/rho_hi,
+    top1_failures_lo/hi where the rank table has seed intervals) -> two panels sharing
+    k: pooled Spearman rho (the axis fits the data and its intervals) and top-1 failures
+    (of the conditions, whiskers: their intervals, in whole counts). ``interval`` names
+    the whiskers in the caption's words."""
+    fig, (ax, ax2) = _fig(2, 1, 5.2, 4.6, sharex=True,
+                          gridspec_kw={"height_ratios": [3, 2]})
     x = np.arange(len(rows))
-    ax2 = ax.twinx()
     n = rows[0]["n_conditions"] if rows else 0
-    ax2.bar(x, [r["top1_failures"] for r in rows], 0.5, alpha=0.3, color=ACCENT[1],
-            label=f"top-1 failures (of {n} conditions, right axis)")
-    ax2.set_ylabel(f"top-1 failures (of {n})", color=ACCENT[1])
-    ax2.set_ylim(0, max(n, 1))
-    ax2.yaxis.set_major_locator(MaxNLocator(integer=True))
-    rho = [np.nan if r["rho"] is None else r["rho"] for r in rows]
-    ax.plot(x, rho, "o-", color=ACCENT[0], label=r"pooled Spearman $\rho$ (left axis)")
-    ax.set_ylabel(r"Spearman $\rho$", color=ACCENT[0])
-    ax.set_ylim(-1.05, 1.05)
-    ax.set_zorder(ax2.get_zorder() + 1)  # the line above the bars
-    ax.patch.set_visible(False)
-    ax.set_xticks(x, [N.k(r["k_label"]) for r in rows])
-    ax.set_xlabel("measurement-update interval k (steps)")
+
+    def col(name: str) -> np.ndarray:
+        return np.array([np.nan if r.get(name) is None else r[name] for r in rows], float)
+
+    rho, lo, hi = col("rho"), col("rho_lo"), col("rho_hi")
+    ax.plot(x, rho, "-", color=ACCENT[0], marker="o", ms=5, label=r"pooled Spearman $\rho$")
+    if np.isfinite(lo).any():
+        ax.errorbar(x, rho, yerr=[rho - lo, hi - rho], fmt="none", ecolor=ACCENT[0],
+                    capsize=3, lw=1, label=interval or "interval")
+    span = np.concatenate([rho, lo, hi])
+    span = span[np.isfinite(span)]
+    if span.size:
+        a0, b0 = float(span.min()), float(span.max())
+        pad = max(0.08 * (b0 - a0), 0.01)
+        ax.set_ylim(max(-1.0, a0 - pad), min(1.0, b0 + pad))
+    ax.set_ylabel(r"Spearman $\rho$")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    legend(fig, [ax, ax2], ncols=2)
+    f, flo, fhi = col("top1_failures"), col("top1_failures_lo"), col("top1_failures_hi")
+    ax2.bar(x, f, 0.5, color=ACCENT[1], alpha=0.55, hatch="//", edgecolor=ACCENT[1],
+            label=f"top-1 failures (of {n} conditions)")
+    if np.isfinite(flo).any():
+        flo, fhi = np.floor(flo + 1e-9), np.ceil(fhi - 1e-9)  # whole counts, outward
+        ax2.errorbar(x, f, yerr=[f - flo, fhi - f], fmt="none", ecolor="k", capsize=3, lw=1)
+    ax2.set_ylim(0, max(n, 1))
+    ax2.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax2.set_ylabel(f"top-1 failures (of {n})")
+    ax2.set_xticks(x, [N.k(r["k_label"]) for r in rows])
+    ax2.set_xlabel("measurement-update interval k (steps)")
+    ax2.grid(alpha=0.3, axis="y")
+    legend(fig, [ax, ax2], ncols=3)
     return fig
 
 
@@ -615,6 +654,8 @@ def bars(groups: Sequence[str], series: dict[str, Sequence[float]], ylabel: str,
                linewidth=0)
         if errors and name in errors:
             lo, hi = (np.asarray(v, dtype=float) for v in errors[name])
+            if log:  # a whisker below zero has no place on a log axis
+                lo = np.maximum(lo, vals * 0.05)
             ax.errorbar(pos, vals, yerr=[vals - lo, hi - vals], fmt="none", ecolor="k",
                         capsize=2, lw=0.8)
     long = max(map(len, labels), default=0) * len(labels) > 60  # they would collide
@@ -630,16 +671,25 @@ def bars(groups: Sequence[str], series: dict[str, Sequence[float]], ylabel: str,
 
 
 @styled
-def metric_bars(labels: Sequence[str], panels: Sequence[tuple[str, Sequence[float]]],
+def metric_bars(labels: Sequence[str], panels: Sequence[tuple],
                 title: str = "") -> Figure:
     """One horizontal-bar panel per quantity (its own axis and label), the same rows
-    (``labels``) in each: e.g. Spearman rho and mean regret of four protocols."""
+    (``labels``) in each: e.g. Spearman rho and mean regret of four protocols. A panel is
+    (xlabel, values) or (xlabel, values, (lo, hi)): whiskers over an interval."""
     fig, axes = _fig(1, len(panels), 2.7 * len(panels) + 2.4, 0.45 * len(labels) + 1.6,
                      sharey=True)
     y = np.arange(len(labels))
-    for i, (ax, (xlabel, vals)) in enumerate(zip(axes, panels, strict=True)):
+    for i, (ax, panel) in enumerate(zip(axes, panels, strict=True)):
+        xlabel, vals = panel[0], panel[1]
         vals = np.asarray([np.nan if v is None else v for v in vals], dtype=float)
-        ax.barh(y, vals, 0.6, color=ACCENT[i % len(ACCENT)], alpha=0.8)
+        ax.barh(y, vals, 0.6, color=ACCENT[i % len(ACCENT)], alpha=0.8,
+                hatch=("", "//")[i % 2], edgecolor="white")
+        if len(panel) > 2 and panel[2] is not None:
+            lo, hi = (np.asarray([np.nan if v is None else v for v in b], dtype=float)
+                      for b in panel[2])
+            if np.isfinite(lo).any():
+                ax.errorbar(vals, y, xerr=[vals - lo, hi - vals], fmt="none", ecolor="k",
+                            capsize=3, lw=0.9)
         for yy, v in zip(y, vals, strict=True):
             if np.isfinite(v):
                 ax.annotate(f"{v:.3g}", (v, yy), xytext=(3 if v >= 0 else -3, 0),

@@ -6,7 +6,15 @@ from __future__ import annotations
 from wmbench.errors import WmbenchError
 from wmbench.report import figures as F
 from wmbench.report import paper_numbers as P
-from wmbench.report.build import RANK_COLS, Report, Section, Table, _rank_rows, f3
+from wmbench.report.build import (
+    RANK_COLS,
+    Report,
+    Section,
+    Table,
+    _interval_note,
+    _ksweep_rows,
+    _rank_rows,
+)
 from wmbench.report.claims import ClaimResult, ClaimSpec, _rank_diff
 from wmbench.runs.plan import MissingInputs
 from wmbench.study import Design
@@ -86,34 +94,26 @@ def build_generalization(store, g: Generalization) -> Report:
         sec.tables.append(Table(
             "selection", "Offline selection criteria", RANK_COLS,
             _rank_rows(sel, list(g.selection), paper=P.SELECTION, with_ci=True),
-            f"wmbench rank -s {name} -o {g.observers} -c {g.conditions} --seeds {g.seeds} "
-            + " ".join(f"-m {m}" for m in g.selection)
-            + f" --seed-bootstrap {g.seed_bootstrap}",
-            f"[brackets]: 2.5-97.5% over {g.seed_bootstrap} resamples of the evaluation "
-            "seeds; the 'paper' columns are the paper's figure-eight numbers",
-            list(d.used["selection"])))
+            sel.unit.cli().text(),
+            f"{_interval_note(g.seed_bootstrap)}; the 'paper' columns are the paper's "
+            "figure-eight numbers", list(dict.fromkeys(d.used["selection"]))))
         ks = d.rank("ksweep")
         by = {r["metric"]: r for r in ks.result.summary.to_pylist()}
-        rows, fig_rows = [], []
-        for k in g.ksweep_k:
-            r = by[f"rollout_pos_H{g.ksweep_H}_k{k}"]
-            lo, hi = r.get("rho_lo"), r.get("rho_hi")
-            rows.append([k, f"{f3(r['rho'])} [{f3(lo)}, {f3(hi)}]",
-                         f"{r['top1_failures']}/{r['n_conditions']}", f3(r["regret_mean"], 4)])
-            fig_rows.append({"k_label": k, "rho": r["rho"], "top1_failures": r["top1_failures"],
-                             "n_conditions": r["n_conditions"]})
+        rows, fig_rows = _ksweep_rows(by, g.ksweep_H, g.ksweep_k)
+        boot = ks.unit.options.seed_bootstrap
         sec.tables.append(Table(
             "ksweep", f"Measurement-update interval k at H = {g.ksweep_H}",
-            ["k", "Spearman rho", "top-1 failures", "mean regret (m)"], rows,
-            f"wmbench rank -s {name} -o {g.observers} -c {g.conditions} --seeds {g.seeds} "
-            + " ".join(f"-m rollout_pos_H{g.ksweep_H}_k{k}" for k in g.ksweep_k),
-            f"[brackets]: over {g.seed_bootstrap_rest} seed resamples", [ks.key]))
+            ["k", "Spearman ρ", "top-1 failures", "mean regret (m)"], rows,
+            ks.unit.cli().text(), _interval_note(boot) if boot else "", [ks.key]))
         from wmbench.report.build import Fig
+        from wmbench.stats.intervals import INTERVAL_LABEL
 
         sec.figures.append(Fig("ksweep", f"Agreement with closed loop vs k ({name})",
-                               F.agreement_vs_k(fig_rows, f"{name}, H = {g.ksweep_H}"),
-                               "Pooled Spearman rho (line) and top-1 failures (bars).",
-                               "wmbench rank ... (k sweep)", [ks.key]))
+                               F.agreement_vs_k(fig_rows, f"{name}, H = {g.ksweep_H}",
+                                                INTERVAL_LABEL if boot else ""),
+                               "Top: pooled Spearman ρ" + (f", whiskers: {INTERVAL_LABEL}"
+                                                           if boot else "")
+                               + "; bottom: top-1 failures.", ks.unit.cli().text(), [ks.key]))
         if g.proxies is not None:
             from wmbench.report.build import proxy_section
 

@@ -3,8 +3,13 @@
 ``interval_plot``: every score's statistics on the data with their seed-bootstrap
 intervals, in the interval-estimate style of rliable (Agarwal et al., 2021: a bar over
 the 95% interval, a tick at the point estimate, one row per method), best score on top.
-``heldout_plot``: how often held-out selection chooses each score and what the chosen
-score gives on the evaluation halves. No pyplot state; the caller saves the Figure.
+``interval_plot(result, stats=AGGREGATES)`` is rliable's aggregate view: each score's
+selection regret aggregated over the conditions (median, mean, CVaR) and its top-1
+accuracy, each with its interval. ``performance_profile``: rliable's performance
+profile, the share of conditions whose selection regret is at most tau, as a function
+of tau, with its band over the seed resamples. ``heldout_plot``: how often held-out
+selection chooses each score and what the chosen score gives on the evaluation halves.
+No pyplot state; the caller saves the Figure.
 """
 
 from __future__ import annotations
@@ -14,13 +19,20 @@ from collections.abc import Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from wmbench.report.figures import recorded
 from wmbench.stats import statistics
+from wmbench.stats.intervals import INTERVAL_LABEL
 from wmbench.stats.proxies import ProxyResult
 
-FAMILY_COLORS = {"replay": "#4c72b0", "rollout": "#dd8452", "policy": "#55a868",
-                 "other": "#8c8c8c"}
+# Okabe & Ito's colour-blind-safe colours, one per family of scores
+FAMILY_COLORS = {"replay": "#0072B2", "rollout": "#E69F00", "policy": "#009E73",
+                 "other": "#999999"}
+FAMILY_HATCH = {"replay": "", "rollout": "//", "policy": "..", "other": "xx"}
+# rliable's aggregate metrics, as wmbench's statistics: the regret of choosing by a
+# score aggregated over the conditions, and the share of conditions where it is zero
+AGGREGATES = ("regret_median", "regret_mean", "regret_cvar", "top1_acc")
 
 
 def family(score: str) -> str:
@@ -69,8 +81,11 @@ def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_me
         x0, x1 = _limits(lo, hi, point, max(1, int(np.ceil(focus * n))))
         has = np.isfinite(lo) & np.isfinite(hi)
         a, b = np.clip(lo, x0, x1), np.clip(hi, x0, x1)
-        ax.barh(y[has], (b - a)[has], left=a[has], height=0.62, color=np.array(colors)[has],
-                alpha=0.75, linewidth=0)
+        hatches = [FAMILY_HATCH[family(m)] for m in names]
+        bars = ax.barh(y[has], (b - a)[has], left=a[has], height=0.62,
+                       color=np.array(colors)[has], alpha=0.75, linewidth=0)
+        for bar, hatch in zip(bars, np.array(hatches)[has], strict=True):
+            bar.set_hatch(hatch)
         inside = (point >= x0) & (point <= x1)
         ax.vlines(point[inside], y[inside] - 0.31, y[inside] + 0.31, color="black",
                   linewidth=1.4)
@@ -79,6 +94,7 @@ def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_me
             ax.annotate(f"{point[j]:.3g} {'→' if ha == 'right' else '←'}", (edge, y[j]),
                         ha=ha, va="center", fontsize=7)
         ax.set_xlim(x0, x1)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
         label = statistics.get(s).axis + (f" ({unit})" if s.startswith("regret") else "")
         ax.set_xlabel(label)
         ax.grid(axis="x", alpha=0.3)
@@ -90,7 +106,7 @@ def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_me
                        linewidth=1)
     axes[0].set_yticks(y, names, fontsize=8)
     axes[0].set_ylim(-0.7, n - 0.3)
-    handles = [_patch(c) for f, c in FAMILY_COLORS.items()
+    handles = [_patch(c, FAMILY_HATCH[f]) for f, c in FAMILY_COLORS.items()
                if any(family(m) == f for m in names)]
     fams = [f for f in FAMILY_COLORS if any(family(m) == f for m in names)]
     fig.legend(handles, fams, loc="outside lower center", ncols=len(fams), frameon=False,
@@ -98,7 +114,53 @@ def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_me
     boot = result.options.seed_bootstrap
     fig.suptitle(f"offline scores vs {result.target}: {len(result.conditions)} conditions x "
                  f"{len(result.observers)} observers x {result.n_seeds} seeds"
-                 + (f"; bars: 95% over {boot} seed resamples" if boot else ""), fontsize=9)
+                 + (f"; bars: {INTERVAL_LABEL} ({boot} resamples)" if boot else ""),
+                 fontsize=9)
+    return fig
+
+
+@recorded
+def performance_profile(result: ProxyResult, top: int | None = 6, unit: str = "m",
+                        n_tau: int = 101) -> Figure:
+    """rliable's performance profile of selection regret: for each score (the best ``top``
+    by the criterion, and the baseline), the share of conditions whose regret is at most
+    tau, tau from 0 (top-1 accuracy) to the largest regret of any score shown; band: its
+    2.5-97.5% range over the seed resamples. Each score its own colour, line style and
+    marker."""
+    if result.regret is None:
+        raise ValueError("the result has no per-condition regret")
+    order = list(result.order[:top] if top else result.order)
+    base = result.options.baseline
+    if base in result.scores and result.index(base) not in order:
+        order.append(result.index(base))
+    reg = result.regret[order]  # (M', C)
+    tau = np.linspace(0.0, max(float(np.nanmax(reg)), 1e-12) * 1.02, n_tau)
+    fig = Figure(figsize=(5.8, 3.9), layout="constrained")
+    ax = fig.subplots()
+    styles = ["-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1))]
+    markers = "osD^vP*X"
+    reps = result.regret_replicates
+    for i, m in enumerate(order):
+        name = result.scores[m]
+        c = _COLORS[i % len(_COLORS)]
+        prof = (result.regret[m][None, :] <= tau[:, None] + 1e-12).mean(1)
+        ax.plot(tau, prof, linestyle=styles[i % len(styles)], color=c, lw=1.5,
+                marker=markers[i % len(markers)], markevery=max(1, n_tau // 8), ms=4,
+                label=name + (" (baseline)" if name == base else ""))
+        if reps is not None:
+            share = (reps[:, m, None, :] <= tau[None, :, None] + 1e-12).mean(-1)  # (R, T)
+            lo, hi = np.percentile(share, [2.5, 97.5], axis=0)
+            ax.fill_between(tau, lo, hi, color=c, alpha=0.15, lw=0, step=None)
+    ax.set_xlabel(f"selection regret threshold τ ({unit})")
+    ax.set_ylabel("share of conditions with regret ≤ τ")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlim(tau[0], tau[-1])
+    ax.grid(alpha=0.3)
+    boot = result.options.seed_bootstrap
+    ax.set_title(f"performance profiles: choosing the observer by each score ({len(result.conditions)} "
+                 "conditions)" + (f"\nbands: {INTERVAL_LABEL} ({boot} resamples)" if boot
+                                  else ""), fontsize=9)
+    fig.legend(loc="outside lower center", ncols=2, frameon=False, fontsize=8)
     return fig
 
 
@@ -141,7 +203,11 @@ def heldout_plot(result: ProxyResult, top: int | None = None) -> Figure:
     return fig
 
 
-def _patch(color: str):
+# the profile's lines: Okabe & Ito's colours, each line also its own style and marker
+_COLORS = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#000000")
+
+
+def _patch(color: str, hatch: str = ""):
     from matplotlib.patches import Patch
 
-    return Patch(color=color, alpha=0.75)
+    return Patch(facecolor=color, alpha=0.75, hatch=hatch, edgecolor="white")

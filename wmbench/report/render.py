@@ -14,13 +14,31 @@ from pathlib import Path
 import wmbench
 from wmbench import tables as T
 from wmbench.report import figures as F
-from wmbench.report import names as N
 from wmbench.report.build import Report, Table
 
 
-def _md_table(columns: list[str], rows: list[list[str]]) -> str:
+def _md_table(columns: list[str], rows: list[list]) -> str:
     head = "| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n"
-    return head + "".join("| " + " | ".join(str(c) for c in r) + " |\n" for r in rows)
+    return head + "".join("| " + " | ".join(_md_cell(c) for c in r) + " |\n" for r in rows)
+
+
+def _md_cell(c) -> str:
+    return str(c).replace("|", "\\|")
+
+
+def _md_commands(cmds: list[str]) -> str:
+    return "  \n".join(f"`{c}`" for c in cmds) if cmds else "-"
+
+
+def observer_names(rep: Report) -> list[tuple[str, str]]:
+    """(display name, id) of every observer a table of the report shows, in order."""
+    seen: dict[str, str] = {}
+    for t in rep.tables:
+        for r in t.rows:
+            for c in r:
+                if isinstance(c, T.Name):
+                    seen.setdefault(c.id, c.shown)
+    return [(shown, i) for i, shown in seen.items()]
 
 
 VERDICT_CLASS = {"holds": "ok", "does not hold": "no", "not resolved": "open"}
@@ -126,23 +144,29 @@ def write_report(rep: Report, out: Path, meta: dict, renderer: F.Renderer | None
     md.append(_md_table(cols, rows))
     md.append(f"\nClaim table as [CSV](tables/claims.csv) (one row per claim, {ax} and "
               "training seed), [LaTeX](tables/claims.tex)\n")
+    names = observer_names(rep)
+    if names:
+        md.append("\nObservers are shown by the paper's names; commands and CSV files use "
+                  "the ids: " + ", ".join(f"{a} = `{b}`" for a, b in names) + ".\n")
     for sec in rep.sections:
         d = sec.design
-        md.append(f"\n# The {d.name} {ax}: {d.description or ''} (training seed "
-                  f"{d.training_seeds[0]}, {sec.seeds} evaluation seeds)\n")
+        md.append(f"\n# The {d.name} {ax}\n\n{_section_intro(sec, ax)}\n")
         for t in sec.tables:
             md.append(f"\n## {t.title} ({d.name} {ax})\n\n{_md_table(t.columns, t.rows)}")
             if t.note:
                 md.append(f"\n{t.note}\n")
             stem = f"tables/{d.name}-{t.id}"
-            md.append(f"\nCommand: `{t.command}`  \nArtifacts: {_keys(t.keys)}  \n"
-                      f"Table as [CSV]({stem}.csv), [LaTeX]({stem}.tex)\n")
+            md.append(f"\n{_plural('Command', t.commands)}: {_md_commands(t.commands)}  \n"
+                      + (f"Artifacts: {_keys(t.keys)}  \n" if t.keys else "")
+                      + f"Table as [CSV]({stem}.csv), [LaTeX]({stem}.tex)\n")
         md.append(f"\n## Figures ({d.name} {ax})\n")
         for f in sec.figures:
             stem = f"figures/{d.name}-{f.id}"
             md.append(f"\n### {f.title}\n\n![{f.title}]({stem}.png)\n\n"
-                      f"{f.caption}\n\nCommand: `{f.command or '-'}`  \nArtifacts: "
-                      f"{_keys(f.keys)}  \nFigure as [PNG]({stem}.png), [PDF]({stem}.pdf), "
+                      + (f"{f.caption}\n\n" if f.caption else "")
+                      + f"{_plural('Command', f.commands)}: {_md_commands(f.commands)}  \n"
+                      + (f"Artifacts: {_keys(f.keys)}  \n" if f.keys else "")
+                      + f"Figure as [PNG]({stem}.png), [PDF]({stem}.pdf), "
                       f"[SVG]({stem}.svg)\n")
         for n in sec.notes:
             md.append(f"\n> {n}\n")
@@ -153,16 +177,28 @@ def write_report(rep: Report, out: Path, meta: dict, renderer: F.Renderer | None
             "tables": tabdir}
 
 
-def _latex_cell(v) -> str:
-    """A cell for LaTeX: observer names by their display names (GRU-EKF$^\\dagger$)."""
-    return N.observer(v) if isinstance(v, str) else v
+def _plural(word: str, items: list) -> str:
+    return word + ("s" if len(items) > 1 else "")
+
+
+def _section_intro(sec, ax: str) -> str:
+    """What a design (or scenario) is, once: its description and its seeds."""
+    d = sec.design
+    seeds = d.training_seeds
+    desc = (d.description or "").strip().rstrip(".")
+    every = (f"at each of its training seeds ({', '.join(map(str, seeds))})"
+             if len(seeds) > 1 else f"at training seed {seeds[0]} too")
+    return ((desc[0].upper() + desc[1:] + ". ") if desc else "") + (
+        f"Its tables and figures are at training seed {seeds[0]} with {sec.seeds} "
+        f"evaluation seeds; the claims are checked {every}.")
 
 
 def table_files(t: Table, design: str) -> dict[str, str]:
-    """A report table as CSV (numbers split into columns) and booktabs LaTeX text."""
+    """A report table as CSV (every number at full precision, one column per quantity,
+    units in the headers; observers by id) and booktabs LaTeX (the numbers as shown)."""
     caption = f"{t.title} ({design} design)" + (f". {t.note}" if t.note else "")
-    return {"csv": T.to_csv(*T.split_cells(t.columns, t.rows)),
-            "tex": T.to_latex(t.columns, [[_latex_cell(c) for c in r] for r in t.rows],
+    return {"csv": T.to_csv(*T.csv_columns(t.columns, t.rows), digits=None),
+            "tex": T.to_latex(t.columns, [[str(c) for c in r] for r in t.rows],
                               caption=caption, label=f"tab:{design}-{t.id.replace('_', '-')}")}
 
 
@@ -283,16 +319,19 @@ def _html(rep: Report, meta: dict, designs: str, pngs: dict, widths: dict) -> st
         h.append("</tr>")
     h.append("</table></div><p class='keys'>Claim table as <a href='tables/claims.csv'>CSV"
              "</a>, <a href='tables/claims.tex'>LaTeX</a></p>")
+    names = observer_names(rep)
+    if names:
+        h.append("<p>Observers are shown by the paper's names; commands and CSV files use "
+                 "the ids: " + ", ".join(f"{_e(a)} = <code>{_e(b)}</code>" for a, b in names)
+                 + ".</p>")
     for sec in rep.sections:
         d = sec.design
         tag = f" <small>({_e(d.name)} {ax})</small>"
-        h.append(f"<h1 id='{_anchor(d.name)}'>The {_e(d.name)} {ax}</h1><p>"
-                 f"{_e(d.description)}: training seed{'s' if len(d.training_seeds) > 1 else ''} "
-                 f"{', '.join(map(str, d.training_seeds))}, {sec.seeds} evaluation seeds; "
-                 f"tables and figures at training seed {d.training_seeds[0]}, the claims at "
-                 "every one.</p>")
+        h.append(f"<h1 id='{_anchor(d.name)}'>The {_e(d.name)} {ax}</h1>"
+                 f"<p>{_e(_section_intro(sec, ax))}</p>")
         for t in sec.tables:
-            kinds = [_column_class(c, [r[j] for r in t.rows]) for j, c in enumerate(t.columns)]
+            kinds = [_column_class(c, [str(r[j]) for r in t.rows])
+                     for j, c in enumerate(t.columns)]
             h.append(f"<h2 id='{_anchor(d.name, t.id)}'>{_e(t.title)}{tag}</h2>"
                      "<div class='scroll'><table><tr>"
                      + "".join(f"<th{k}>{_e(c)}</th>" for c, k in zip(
@@ -304,8 +343,7 @@ def _html(rep: Report, meta: dict, designs: str, pngs: dict, widths: dict) -> st
             if t.note:
                 h.append(f"<p>{_e(t.note)}</p>")
             stem = f"tables/{d.name}-{t.id}"
-            h.append(f"<p class='keys'>Command: <code>{_e(t.command)}</code><br>Artifacts: "
-                     f"{_e(', '.join(t.keys[:12]))}{' ...' if len(t.keys) > 12 else ''}<br>"
+            h.append(f"<p class='keys'>{_html_commands(t.commands)}{_html_keys(t.keys)}"
                      f"Table as <a href='{stem}.csv'>CSV</a>, <a href='{stem}.tex'>LaTeX</a>"
                      "</p>")
         h.append(f"<h2 id='{_anchor(d.name, 'figures')}'>Figures{tag}</h2>")
@@ -315,8 +353,8 @@ def _html(rep: Report, meta: dict, designs: str, pngs: dict, widths: dict) -> st
             h.append(f"<figure id='{_anchor(d.name, 'fig', f.id)}'><h3>{_e(f.title)}{tag}</h3>"
                      f"<img alt='{_e(f.title)}' width='{widths[(d.name, f.id)]}' "
                      f"src='data:image/png;base64,{b64}'><figcaption>{_e(f.caption)}"
-                     f"</figcaption><p class='keys'>Command: <code>{_e(f.command or '-')}"
-                     "</code><br>Figure as "
+                     f"</figcaption><p class='keys'>{_html_commands(f.commands)}"
+                     f"{_html_keys(f.keys)}Figure as "
                      + ", ".join(f"<a href='{stem}.{x}'>{x.upper()}</a>" for x in F.FORMATS)
                      + "</p></figure>")
         for n in sec.notes:
@@ -335,6 +373,20 @@ def _column_class(name: str, cells: list) -> str:
     if not any(_NUMERIC.match(str(c)) for c in cells if str(c) != "-"):
         return " class='text'"
     return ""
+
+
+def _html_commands(cmds: list[str]) -> str:
+    if not cmds:
+        return ""
+    return (f"{_plural('Command', cmds)}: " + "<br>".join(f"<code>{_e(c)}</code>" for c in cmds)
+            + "<br>")
+
+
+def _html_keys(keys: list[str]) -> str:
+    if not keys:
+        return ""
+    return (f"Artifacts: {_e(', '.join(keys[:12]))}"
+            + (f" (+{len(keys) - 12} more)" if len(keys) > 12 else "") + "<br>")
 
 
 def _keys(keys: list[str]) -> str:

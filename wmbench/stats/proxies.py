@@ -277,6 +277,10 @@ class ProxyResult:
     heldout: HeldOut | None
     order: np.ndarray = field(default=None)  # type: ignore[assignment]
     statistics: tuple[str, ...] = ()  # the order of the last axis of point, lo, hi, ...
+    # per condition, the selection regret of picking by each score: (M, C) on the data,
+    # (R, M, C) per seed resample (performance profiles); None where not computed
+    regret: np.ndarray | None = None
+    regret_replicates: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not self.statistics:
@@ -397,6 +401,15 @@ def random_halves(rng: np.random.Generator, n_conditions: int, n_splits: int
     return np.sort(perm[:, :h], axis=1), np.sort(perm[:, h:], axis=1)
 
 
+def condition_regret(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(..., C): per condition, the target's excess of the observer the offline score x
+    picks (its lowest; the first on ties) over the best, x (..., O, C) and y broadcast to
+    it: the regret the statistics average (wmbench.stats.agreement)."""
+    x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+    chosen = np.argmin(x, axis=-2)
+    return np.take_along_axis(y, chosen[..., None, :], axis=-2)[..., 0, :] - y.min(-2)
+
+
 def _stats(x: np.ndarray, y: np.ndarray, cvar_pct: int) -> tuple[np.ndarray, Agreement]:
     a = agreement(x, y, cvar_pct)
     return a.stack(), a
@@ -442,7 +455,7 @@ def evaluate_proxies(scores: Sequence[SeedScores], target: SeedScores,
     y0 = target.score(ones)[0]  # (O, C)
     point, a0 = _stats(x0, y0, options.cvar_pct)
 
-    reps = None
+    reps = reg_reps = None
     lo = hi = np.full((M, k_stat), np.nan)
     if R:
         counts = seed_resample_counts_from(rng, C, S, R).astype(float)  # (R, C, S)
@@ -454,6 +467,7 @@ def evaluate_proxies(scores: Sequence[SeedScores], target: SeedScores,
             reps[r0:r0 + step] = _stats(xr[r0:r0 + step], yr[r0:r0 + step],
                                         options.cvar_pct)[0]
         lo, hi = _quantiles(reps)
+        reg_reps = condition_regret(xr, yr)
 
     held = None
     if options.splits:
@@ -472,4 +486,5 @@ def evaluate_proxies(scores: Sequence[SeedScores], target: SeedScores,
                        stat_names)
     return ProxyResult(tuple(names), target.name, tuple(observers), tuple(conditions), S,
                        options, point, reps, lo, hi, a0.n_choice_tied, a0.n_rho_cond,
-                       a0.cvar_k, held, statistics=stat_names)
+                       a0.cvar_k, held, statistics=stat_names,
+                       regret=condition_regret(x0, y0), regret_replicates=reg_reps)
