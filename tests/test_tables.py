@@ -4,7 +4,7 @@ import csv
 import io
 import math
 
-from wmbench.tables import cell, latex_escape, split_cells, to_csv, to_latex, unique_columns
+from wmbench.tables import Name, Num, cell, csv_columns, latex_escape, to_csv, to_latex
 
 
 def test_cells():
@@ -35,28 +35,35 @@ def test_latex_column_spec_for_wrapping_text():
     assert r"\begin{tabular}{p{5cm}p{2cm}}" in t
 
 
-def test_unique_columns_name_repeats_after_their_column():
-    assert unique_columns(["observer", "ct (m)", "paper", "div", "paper"]) == [
-        "observer", "ct (m)", "ct (m) (paper)", "div", "div (paper)"]
-    assert unique_columns(["a", "b"]) == ["a", "b"]
+def test_a_paper_column_is_named_after_the_column_before_it():
+    cols, rows = csv_columns(["observer", "ct (m)", "paper", "div", "paper"],
+                             [["dr", Num(1.0), Num(1.1), Num(2, count=True), Num(3, count=True)]])
+    assert cols == ["observer", "ct (m)", "ct, paper (m)", "div (count)", "div, paper (count)"]
+    assert rows == [["dr", 1.0, 1.1, 2, 3]]
 
 
-def test_split_cells_gives_one_column_per_number():
-    cols, rows = split_cells(
-        ["observer", "ct (m)", "paper", "rho", "top-1", "change"],
-        [["dr", "1.041 ± 0.275", "1.045", "0.94 [0.78, 0.94]", "1/3 [0, 2]", "+2%"],
-         ["ekf", "-", "-", "0.99 [0.9, 1.0]", "0/3 [0, 1]", "-"],
-         ["m", "0.2 ± 0.1 (paper 0.3)", "0.2", "0.5", "2/3", "+0%"]])
-    assert cols == ["observer", "ct (m)", "ct (m) ±95%", "ct (m) (paper)", "paper",
-                    "rho", "rho lo", "rho hi", "top-1", "top-1 lo", "top-1 hi", "change"]
-    assert rows[0] == ["dr", "1.041", "0.275", None, "1.045", "0.94", "0.78", "0.94", "1/3",
-                       "0", "2", "+2%"]
-    assert rows[1][:5] == ["ekf", None, None, None, None]  # '-' is empty
-    assert rows[2][1:4] == ["0.2", "0.1", "0.3"]
-    back = list(csv.reader(io.StringIO(to_csv(cols, rows))))
-    assert len({len(r) for r in back}) == 1 and back[2][1] == ""
+def test_csv_columns_give_one_full_precision_column_per_quantity():
+    cols, rows = csv_columns(
+        ["observer", "cross-track RMSE (m)", "rho", "top-1 failures", "share"],
+        [[Name("gru_ekf+lb", "GRU-EKF†"), Num(1.0412345, ci95=0.2751, paper=1.045),
+          Num(0.9123456, lo=0.78, hi=0.94), Num(3, count=True, lo=1.2, hi=5.8, of=24),
+          Num(0.8333, pct=True)],
+         [Name("ekf", "EKF"), Num(None), Num(0.5), Num(0, count=True, of=24),
+          Num(None, pct=True)]])
+    assert cols == ["observer", "cross-track RMSE (m)", "cross-track RMSE 95% half-width (m)",
+                    "cross-track RMSE paper (m)", "rho", "rho lo", "rho hi",
+                    "top-1 failures (count)", "top-1 failures lo (count)",
+                    "top-1 failures hi (count)", "top-1 failures: out of (count)", "share (%)"]
+    # the id, not the display name; numbers unrounded; a percentage in percent
+    assert rows[0] == ["gru_ekf+lb", 1.0412345, 0.2751, 1.045, 0.9123456, 0.78, 0.94, 3, 1.2,
+                       5.8, 24, 83.33]
+    assert rows[1] == ["ekf", None, None, None, 0.5, None, None, 0, None, None, 24, None]
+    back = list(csv.reader(io.StringIO(to_csv(cols, rows, digits=None))))
+    assert len({len(r) for r in back}) == 1 and back[2][1] == "" and back[1][1] == "1.0412345"
 
 
-def test_split_cells_keeps_text_columns():
-    cols, rows = split_cells(["model", "paper"], [["a", "0.3 / 0.2 / 0.1"], ["b", "-"]])
-    assert cols == ["model", "paper"] and rows == [["a", "0.3 / 0.2 / 0.1"], ["b", None]]
+def test_num_shows_counts_rounded_outward_and_text_for_html():
+    assert str(Num(3, count=True, lo=1.2, hi=5.8, of=24)) == "3/24 [1, 6]"
+    assert str(Num(1.0412345, ci95=0.2751, paper=1.045)) == "1.041 ± 0.275 (paper 1.045)"
+    assert str(Num(0.8333, pct=True, digits=0)) == "83%"
+    assert str(Num(None)) == "-"
