@@ -55,8 +55,11 @@ def test_version_through_the_entry_point():
 
 
 def test_shell_completion_script_and_choices(tmp_path):
-    r = run_wm("--show-completion", "bash", env={"SHELL": "/bin/bash"})
-    assert r.returncode == 0 and "_WMBENCH_COMPLETE" in r.stdout
+    # typer's --show-completion detects the shell from the process's ancestors (none
+    # under an orphaned background job); the script itself is what the completion
+    # instruction prints, whatever the ancestors
+    r = run_wm(env={"_WMBENCH_COMPLETE": "source_bash"})
+    assert r.returncode == 0 and "_WMBENCH_COMPLETE" in r.stdout and "complete " in r.stdout
 
     def complete(line: str) -> list[str]:
         words = line.split(" ")
