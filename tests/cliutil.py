@@ -1,5 +1,7 @@
 """CLI helpers shared by the tests: run wmbench in-process and check error output."""
 
+import re
+
 from typer.testing import CliRunner
 
 from wmbench.cli import app
@@ -12,9 +14,15 @@ def wm(store, *args):
     return runner.invoke(app, ["--store", str(store), *args])
 
 
+# the line a finished unit prints when no progress bar can be drawn (work that was done
+# and kept before the error)
+PROGRESS = re.compile(r"^\[\d+/\d+\] \S+ .* written \(\d+\.\d s\)$")
+
+
 def one_error_line(res):
-    """Assert exit code 2 with exactly one 'error:' line on stderr and no traceback."""
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    """Assert exit code 2 with exactly one 'error:' line on stderr (beside the progress
+    lines of units finished before it) and no traceback."""
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip() and not PROGRESS.match(ln)]
     assert res.exit_code == 2, res.output
     assert len(lines) == 1 and lines[0].startswith("error:"), res.stderr
     assert "Traceback" not in res.output

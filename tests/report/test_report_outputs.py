@@ -21,7 +21,9 @@ def test_every_figure_in_three_formats(mini_chain):
     figdir = mini_chain.out / "figures"
     md = (mini_chain.out / "index.md").read_text()
     stems = sorted(p.stem for p in figdir.glob("*.png"))
-    assert len(stems) == 23  # 11 per design, and the paper design's proxy leaderboard
+    # 11 per design, and the paper design's proxy leaderboard: its interval plot, the
+    # aggregate view and the performance profiles
+    assert len(stems) == 25
     for s in stems:
         with Image.open(figdir / f"{s}.png") as im:
             assert tuple(round(v) for v in im.info["dpi"]) == (200, 200), s
@@ -48,10 +50,12 @@ def test_every_table_as_csv_and_latex(mini_chain):
             assert part in tex, (stem, part)
         assert tex.split(r"\midrule")[1].count(r"\\") == len(body), stem
         assert "gru_ekf+lb" not in tex and "_" not in tex.replace(r"\_", ""), stem
-    # numbers with intervals are split into columns: the nominal table's first rows
+    # numbers with intervals are split into full-precision columns, the unit last: the
+    # nominal table's first rows
     nominal = list(csv.DictReader(io.StringIO((out / "tables/paper-nominal.csv").read_text())))
-    assert float(nominal[0]["cross-track RMSE (m) ±95%"]) >= 0
-    assert float(nominal[0]["cross-track RMSE (m) (paper)"]) == 1.045
+    assert float(nominal[0]["cross-track RMSE 95% half-width (m)"]) >= 0
+    assert len(nominal[0]["cross-track RMSE (m)"].split(".")[-1]) > 3  # not rounded to 3
+    assert float(nominal[0]["cross-track RMSE, paper (m)"]) == 1.045
     # the claim table: one CSV row per claim, design and training seed
     claims = list(csv.DictReader(io.StringIO((out / "tables/claims.csv").read_text())))
     assert len(claims) == 15 * (1 + 2)
@@ -76,7 +80,7 @@ def built(mini_chain):
 
 def test_built_figures_use_display_names_and_keep_legends_off_the_data(built):
     rep, before = built
-    assert len(rep.figures) == 23
+    assert len(rep.figures) == 25
     seen = set()
     for f in rep.figures:
         fig = f.figure

@@ -4,7 +4,6 @@ when the study changes, missing ones when the seeds do; nothing written."""
 
 import json
 import subprocess
-import sys
 
 from conftest import ROOT, WM
 
@@ -41,7 +40,7 @@ def test_dry_run_names_stale_and_missing_units(mini_chain, tmp_path):
     assert stale and all(u["kind"] == "rank" for u in stale)
     assert all(u["reason"] == "settings changed (options)" for u in stale), stale
     assert all(u["command"].startswith("wmbench rank ") for u in stale)
-    j = _status(mini_chain, mini_chain.study, "--design", "paper", "--seeds", "3",
+    j = _status(mini_chain, mini_chain.study, "--design", "paper", "--seeds", "4",
                 "--stage", "sim")
     assert j["counts"].get("missing", 0) > 0 and "cached" not in j["counts"]
     # the text form: a table per step and the units not cached, each once
@@ -50,4 +49,5 @@ def test_dry_run_names_stale_and_missing_units(mini_chain, tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "dry run, nothing computed" in r.stdout and "not cached" in r.stdout
-    assert "settings changed (options)" in r.stdout and sys.executable
+    # at 100 columns the reason may wrap inside its cell, never be cut
+    assert "settings changed" in r.stdout and "(options)" in r.stdout
