@@ -111,10 +111,13 @@ def store_hint(store: Store) -> str:
     return "" if Path(store.root) == default_root() else f"--store {store.root} "
 
 
-def conditions(spec: str | Sequence[str], conditions_file: str | Path | None = None
-               ) -> list[Condition]:
-    return load_conditions(conditions_file).resolve(spec if isinstance(spec, str)
-                                                    else list(spec))
+def conditions(spec: str | Sequence[str], conditions_file: str | Path | None = None,
+               scenario=None) -> list[Condition]:
+    """Condition names and groups, read in the conditions file of the scenario's plant
+    (``conditions_file``: another file of that plant's conditions)."""
+    axes = None if scenario is None else load(scenario).axes
+    return load_conditions(conditions_file, axes).resolve(spec if isinstance(spec, str)
+                                                          else list(spec))
 
 
 def seeds_of(seeds: int | str | Sequence[int]) -> Seeds:
@@ -176,7 +179,7 @@ def simulate(conds: str | Sequence[str], seeds: int | Sequence[int] = 10, *,
     """Expert trajectory logs per condition and seed (the replay protocol's input)."""
     st = open_store(store)
     episode = episode or Episode()
-    targets = requests.trajectories(conditions(conds, conditions_file), seeds_of(seeds), episode)
+    targets = requests.trajectories(conditions(conds, conditions_file, episode.scenario), seeds_of(seeds), episode)
     t, run, pl = _run(st, targets, force, computable_for("trajectories"), dry_run, executor,
                       reporter, budget)
     return _result(st, t, run, pl)
@@ -191,7 +194,7 @@ def replay(observers: str | Sequence[str], conds: str | Sequence[str],
 
     st = open_store(store)
     episode = episode or Episode()
-    targets = requests.replays(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file),
+    targets = requests.replays(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file, episode.scenario),
                                seeds_of(seeds), episode)
     t, run, pl = _run(st, targets, force, computable_for("replay"), dry_run, executor,
                       reporter, budget)
@@ -209,7 +212,7 @@ def closedloop(observers: str | Sequence[str], conds: str | Sequence[str],
     st = open_store(store)
     episode = episode or Episode()
     targets = requests.closedloops(registry.resolve(observers, episode.scenario),
-                                   conditions(conds, conditions_file), seeds_of(seeds), episode,
+                                   conditions(conds, conditions_file, episode.scenario), seeds_of(seeds), episode,
                                    traces)
     t, run, pl = _run(st, targets, force, computable_for("closedloop"), dry_run, executor,
                       reporter, budget)
@@ -229,7 +232,7 @@ def rollout(observers: str | Sequence[str], conds: str | Sequence[str],
     episode = episode or Episode()
     if stride < 1:
         raise WmbenchError(f"--stride must be >= 1, got {stride}")
-    targets = requests.rollouts(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file),
+    targets = requests.rollouts(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file, episode.scenario),
                                 seeds_of(seeds), episode, grid, mode, warmup, stride)
     t, run, pl = _run(st, targets, force, computable_for("rollout"), dry_run, executor,
                       reporter, budget)
@@ -312,7 +315,7 @@ def rank(metrics: str | Sequence[str], observers: str | Sequence[str],
                        seed_bootstrap=seed_bootstrap)
     unit = rank_unit(st, [get_metric(n) for n in names], get_metric(target),
                      registry.resolve(observers, episode.scenario),
-                     conditions(conds, conditions_file), seeds_of(seeds), episode, opts,
+                     conditions(conds, conditions_file, episode.scenario), seeds_of(seeds), episode, opts,
                      warmup, stride)
     if dry_run:
         return plan(st, [unit], force, ("rank", *input_kinds(compute)), store_hint(st))
@@ -387,7 +390,7 @@ def compare(a: str, b: str, *, metric: str | None = None, target: str = "closedl
     RankOptions(boot=max(boot, 1), perm=max(perm, 1), boot_seed=boot_seed)  # validates
     st = open_store(store)
     episode = episode or Episode()
-    conds_ = conditions(conds, conditions_file)
+    conds_ = conditions(conds, conditions_file, episode.scenario)
     seed_set = seeds_of(seeds)
     cond_names = [c.name for c in conds_]
     how = _how(st, executor, reporter, budget)
@@ -466,7 +469,7 @@ def proxies(metrics: str | Sequence[str] | None = None, observers: str | Sequenc
                         baseline=base)
     st = open_store(store)
     episode = episode or Episode()
-    conds_ = conditions(conds, conditions_file)
+    conds_ = conditions(conds, conditions_file, episode.scenario)
     if splits and len(conds_) < 2:
         raise WmbenchError("held-out selection needs at least 2 conditions (or --splits 0)")
     specs = registry.resolve(observers, episode.scenario)

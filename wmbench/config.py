@@ -7,10 +7,11 @@ and a schema version) is what an artifact key hashes.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -105,79 +106,185 @@ def _jsonable(obj: Any) -> Any:
 
 
 @dataclass(frozen=True)
-class Condition:
-    """One sensing/odometry condition (docs/study.md: World; Conditions). Units SI, angles rad."""
+class Axis:
+    """One condition axis a plant understands: its name, whether it is an integer, its
+    admissible range and unit (units SI, angles rad). ``lo_open``/``hi_open``: the bound
+    itself is excluded."""
 
     name: str
-    sig_v: float
-    sig_w: float
-    slip: float
-    gyro_bias: float
-    sig_r: float
-    sig_b: float
-    dropout_len: int
-    dropout_period: int
-    n_landmarks: int
-    sensor_range: float
+    integer: bool = False
+    lo: float | None = 0.0
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    doc: str = ""
 
-    def __post_init__(self) -> None:
-        for f in ("sig_v", "sig_w", "sig_r", "sig_b"):
-            v = getattr(self, f)
-            if not (math.isfinite(v) and v >= 0):
-                raise WmbenchError(f"condition {self.name!r}: {f} must be >= 0, got {v}")
-        if not (math.isfinite(self.slip) and 0 < self.slip <= 2):
-            raise WmbenchError(f"condition {self.name!r}: slip must be in (0, 2], got {self.slip}")
-        if not math.isfinite(self.gyro_bias) or abs(self.gyro_bias) > 3:
+    def why(self, v: Any) -> str | None:
+        """None if ``v`` is admissible, else what the value must be."""
+        lo, hi = self.lo, self.hi
+        ok = math.isfinite(v) and (lo is None or (v > lo if self.lo_open else v >= lo)) \
+            and (hi is None or (v < hi if self.hi_open else v <= hi))
+        if ok:
+            return None
+        if lo is not None and hi is None:
+            return f"must be {'>' if self.lo_open else '>='} {lo:g}"
+        if self.integer and lo is not None and hi is not None:
+            return f"must be in {lo:g}..{hi:g}"
+        a = "-inf" if lo is None else f"{lo:g}"
+        b = "inf" if hi is None else f"{hi:g}"
+        unit = f" {self.unit}" if self.unit and self.unit != "1" else ""
+        return (f"must be in {'(' if self.lo_open or lo is None else '['}{a}, {b}"
+                f"{')' if self.hi_open or hi is None else ']'}{unit}")
+
+
+@dataclass(frozen=True)
+class AxisSet:
+    """The condition axes of one plant layout (``wmbench.sim.plants``), in file order: what a
+    conditions file may set, what an observer is told (``told``: the nominal noise levels an
+    observer's noise model may read) and the conditions file a plant reads by default."""
+
+    plant: str
+    axes: tuple[Axis, ...]
+    told: tuple[str, ...]
+    conditions_file: str = "conditions.toml"
+
+    @functools.cached_property
+    def by_name(self) -> dict[str, Axis]:
+        return {a.name: a for a in self.axes}
+
+    @property
+    def names(self) -> list[str]:
+        return [a.name for a in self.axes]
+
+    def lacks(self, axis: str) -> str:
+        """The error text for an axis this plant does not have."""
+        return (f"the {self.plant} plant has no condition axis {axis!r} "
+                f"(its axes: {', '.join(self.names)})")
+
+
+UNICYCLE_AXES = AxisSet("unicycle", (
+    Axis("sig_v", unit="m/s", doc="odometry speed noise"),
+    Axis("sig_w", unit="rad/s", doc="odometry yaw-rate noise"),
+    Axis("slip", lo=0.0, hi=2.0, lo_open=True, doc="odometry speed scale (wheel slip)"),
+    Axis("gyro_bias", lo=-3.0, hi=3.0, unit="rad/s", doc="odometry yaw-rate bias"),
+    Axis("sig_r", unit="m", doc="landmark range noise"),
+    Axis("sig_b", unit="rad", doc="landmark bearing noise"),
+    Axis("dropout_len", integer=True, doc="sensing outage length, steps"),
+    Axis("dropout_period", integer=True, doc="sensing outage period, steps"),
+    Axis("n_landmarks", integer=True, lo=0, hi=N_LANDMARKS_MAX, doc="active landmarks"),
+    Axis("sensor_range", lo=0.0, lo_open=True, unit="m", doc="landmark sensing range"),
+), told=("sig_v", "sig_w", "sig_r", "sig_b"))
+
+
+class Condition:
+    """One sensing/odometry condition (docs/study.md: World; Conditions): a name, the plant
+    layout it is for and a value per condition axis of that plant (units SI, angles rad).
+    Axis values read as attributes (``c.sig_r``). Frozen; equal conditions hash equal.
+
+    ``Condition(name="nominal", sig_v=..., ...)`` builds a unicycle condition (every axis
+    of ``UNICYCLE_AXES`` needed); ``axes=`` another plant's axis set. Its JSON (part of
+    every artifact key) is the name and the values, plus the plant when it is not the
+    unicycle (so a unicycle condition's JSON is the one it always had).
+    """
+
+    __slots__ = ("name", "axes", "_values")
+
+    def __init__(self, name: str, axes: AxisSet | None = None, **values: Any) -> None:
+        axes = axes or UNICYCLE_AXES
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "axes", axes)
+        missing = [a for a in axes.names if a not in values]
+        extra = [a for a in values if a not in axes.by_name]
+        if extra:
+            raise WmbenchError(f"condition {name!r}: {axes.lacks(extra[0])}")
+        if missing:
+            raise WmbenchError(f"condition {name!r}: lacks {', '.join(missing)}")
+        object.__setattr__(self, "_values", tuple((a, values[a]) for a in axes.names))
+        for a in axes.axes:
+            v = values[a.name]
+            why = a.why(v)
+            if why is not None:
+                raise WmbenchError(f"condition {name!r}: {a.name} {why}, got {v}")
+        vals = dict(self._values)
+        if "dropout_len" in vals and "dropout_period" in vals and \
+                vals["dropout_period"] < vals["dropout_len"] + 1:
             raise WmbenchError(
-                f"condition {self.name!r}: gyro_bias must be in [-3, 3] rad/s, got {self.gyro_bias}"
-            )
-        if not 0 <= self.n_landmarks <= N_LANDMARKS_MAX:
-            raise WmbenchError(
-                f"condition {self.name!r}: n_landmarks must be in 0..{N_LANDMARKS_MAX}, "
-                f"got {self.n_landmarks}"
-            )
-        if self.dropout_len < 0:
-            raise WmbenchError(
-                f"condition {self.name!r}: dropout_len must be >= 0, got {self.dropout_len}"
-            )
-        if self.dropout_period < self.dropout_len + 1:
-            raise WmbenchError(
-                f"condition {self.name!r}: dropout_period must be >= dropout_len + 1 "
-                f"({self.dropout_len + 1}), got {self.dropout_period}"
-            )
-        if not (math.isfinite(self.sensor_range) and self.sensor_range > 0):
-            raise WmbenchError(
-                f"condition {self.name!r}: sensor_range must be > 0, got {self.sensor_range}"
-            )
+                f"condition {name!r}: dropout_period must be >= dropout_len + 1 "
+                f"({vals['dropout_len'] + 1}), got {vals['dropout_period']}")
+
+    def __getattr__(self, item: str) -> Any:
+        for k, v in object.__getattribute__(self, "_values"):
+            if k == item:
+                return v
+        raise AttributeError(item)
+
+    def __setattr__(self, key, value):
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {key!r}")
+
+    def __reduce__(self):
+        return (_rebuild_condition, (self.name, self.axes, dict(self._values)))
+
+    def _ident(self):
+        return (self.name, self.axes.plant, self._values)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Condition) and self._ident() == other._ident()
+
+    def __hash__(self) -> int:
+        return hash(self._ident())
+
+    def __repr__(self) -> str:
+        plant = "" if self.axes.plant == "unicycle" else f", plant={self.axes.plant!r}"
+        vals = ", ".join(f"{k}={v!r}" for k, v in self._values)
+        return f"Condition(name={self.name!r}{plant}, {vals})"
+
+    @property
+    def plant(self) -> str:
+        """The plant layout this condition is for."""
+        return self.axes.plant
+
+    def replace(self, **changes: Any) -> Condition:
+        """A copy with some fields changed (``name`` or axis values), validated anew."""
+        name = changes.pop("name", self.name)
+        return Condition(name, self.axes, **{**dict(self._values), **changes})
+
+    __replace__ = replace  # copy.replace (Python 3.13)
 
     def params(self) -> dict[str, Any]:
-        """The numeric parameters (everything but the name)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "name"}
+        """The numeric parameters (everything but the name), in axis order."""
+        return dict(self._values)
 
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        out: dict[str, Any] = {"name": self.name, **dict(self._values)}
+        if self.axes.plant != "unicycle":
+            out["plant"] = self.axes.plant
+        return out
 
     def check_episode(self, n_steps: int) -> None:
         """Reject an outage that would swallow the whole episode."""
-        if self.dropout_len >= n_steps:
+        ln = dict(self._values).get("dropout_len", 0)
+        if ln >= n_steps:
             raise WmbenchError(
-                f"condition {self.name!r}: dropout_len ({self.dropout_len}) must be shorter "
+                f"condition {self.name!r}: dropout_len ({ln}) must be shorter "
                 f"than the episode ({n_steps} steps)"
             )
 
 
-_INT_FIELDS = {"dropout_len", "dropout_period", "n_landmarks"}
-_PARAM_FIELDS = [f.name for f in fields(Condition) if f.name != "name"]
+def _rebuild_condition(name: str, axes: AxisSet, values: dict[str, Any]) -> Condition:
+    return Condition(name, axes, **values)
 
 
-def _coerce(name: str, field: str, value: Any) -> float | int:
-    if field not in _PARAM_FIELDS:
-        raise WmbenchError(
-            f"condition {name!r}: unknown field {field!r} (known: {', '.join(_PARAM_FIELDS)})"
-        )
+def _coerce(name: str, field: str, value: Any, axes: AxisSet | None = None) -> float | int:
+    axes = axes or UNICYCLE_AXES
+    if field not in axes.by_name:
+        if axes is UNICYCLE_AXES:
+            raise WmbenchError(f"condition {name!r}: unknown field {field!r} "
+                               f"(known: {', '.join(axes.names)})")
+        raise WmbenchError(f"condition {name!r}: {axes.lacks(field)}")
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise WmbenchError(f"condition {name!r}: {field} must be a number, got {value!r}")
-    if field in _INT_FIELDS:
+    if axes.by_name[field].integer:
         if float(value) != int(value):
             raise WmbenchError(f"condition {name!r}: {field} must be an integer, got {value!r}")
         return int(value)
@@ -195,6 +302,7 @@ class ConditionTable:
     conditions: dict[str, Condition]
     groups: dict[str, list[str]]
     source: str
+    axes: AxisSet = UNICYCLE_AXES  # the plant layout the file is for
 
     def resolve(self, spec: str | list[str]) -> list[Condition]:
         """Names and groups (comma-separated) -> conditions, de-duplicated, order kept."""
@@ -224,6 +332,9 @@ class ConditionTable:
         canon = _canonical_sweep_name(item)
         if canon is not None and canon in self.conditions:
             return [self.conditions[canon]]
+        axis = item.split("=")[0].strip()
+        if canon is not None and axis not in self.axes.by_name:
+            raise WmbenchError(f"unknown condition {item!r}: {self.axes.lacks(axis)}")
         raise WmbenchError(
             f"unknown condition or group {item!r}; known groups: {', '.join(self.groups)}; "
             f"conditions: {', '.join(self.conditions)}"
@@ -254,23 +365,36 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
         raise WmbenchError(f"cannot read {path}: {e}") from None
 
 
-def load_conditions(path: str | Path | None = None) -> ConditionTable:
-    """Parse and validate a conditions TOML file (default: conditions.toml found by
-    :func:`find_config`)."""
-    path = Path(path) if path is not None else find_config("conditions.toml").path
-    return parse_conditions(read_toml(path, "conditions"), source=str(path))
+def load_conditions(path: str | Path | None = None, axes: AxisSet | None = None
+                    ) -> ConditionTable:
+    """Parse and validate a conditions TOML file for a plant layout's axes (default: the
+    unicycle's; the file: ``axes.conditions_file``, conditions.toml for the unicycle, found
+    by :func:`find_config`)."""
+    axes = axes or UNICYCLE_AXES
+    path = Path(path) if path is not None else find_config(axes.conditions_file).path
+    return parse_conditions(read_toml(path, "conditions"), source=str(path), axes=axes)
 
 
-def parse_conditions(raw: dict[str, Any], source: str = "<conditions>") -> ConditionTable:
-    """Build a ConditionTable from the parsed TOML mapping."""
+def parse_conditions(raw: dict[str, Any], source: str = "<conditions>",
+                     axes: AxisSet | None = None) -> ConditionTable:
+    """Build a ConditionTable from the parsed TOML mapping (``axes``: the plant layout's
+    condition axes, default the unicycle's). A file for another plant says so with a
+    top-level ``plant = "NAME"``; a unicycle file names none."""
+    axes = axes or UNICYCLE_AXES
+    plant = raw.get("plant", "unicycle")
+    if plant != axes.plant:
+        raise WmbenchError(f"{source}: the conditions are for plant {plant!r}, the scenario's "
+                           f"plant is {axes.plant!r} (give its conditions file, e.g. "
+                           f"{axes.conditions_file})")
     if not isinstance(raw.get("nominal"), dict):
         raise WmbenchError(f"{source}: missing [nominal] table")
     # field -> value, each of its field's type (int or float, see _coerce)
-    nominal: dict[str, Any] = {k: _coerce("nominal", k, v) for k, v in raw["nominal"].items()}
-    missing = [f for f in _PARAM_FIELDS if f not in nominal]
+    nominal: dict[str, Any] = {k: _coerce("nominal", k, v, axes)
+                               for k, v in raw["nominal"].items()}
+    missing = [f for f in axes.names if f not in nominal]
     if missing:
         raise WmbenchError(f"{source}: [nominal] lacks {', '.join(missing)}")
-    conds: dict[str, Condition] = {"nominal": Condition(name="nominal", **nominal)}
+    conds: dict[str, Condition] = {"nominal": Condition("nominal", axes, **nominal)}
     where: dict[str, str] = {"nominal": "[nominal]"}  # name -> where it was defined
 
     def define(name: str, place: str, cond: Condition) -> None:
@@ -286,21 +410,21 @@ def parse_conditions(raw: dict[str, Any], source: str = "<conditions>") -> Condi
         if len(lengths) != 1 or -1 in lengths:
             raise WmbenchError(f"{source}: [sweep.{axis}] fields must be lists of equal length")
         for i in range(len(table[axis])):
-            over: dict[str, Any] = {k: _coerce(f"sweep.{axis}", k, v[i])
+            over: dict[str, Any] = {k: _coerce(f"sweep.{axis}", k, v[i], axes)
                                     for k, v in table.items()}
             name = f"{axis}={_fmt(over[axis])}"
             define(name, f"[sweep.{axis}] value {i + 1}",
-                   Condition(name=name, **{**nominal, **over}))
+                   Condition(name, axes, **{**nominal, **over}))
 
     for name, table in (raw.get("condition") or {}).items():
         if not isinstance(table, dict):
             raise WmbenchError(f"{source}: [condition.{name}] must be a table")
-        over = {k: _coerce(name, k, v) for k, v in table.items()}
+        over = {k: _coerce(name, k, v, axes) for k, v in table.items()}
         canon = _canonical_sweep_name(name)
         if canon is not None and canon != name and canon in conds:
             raise WmbenchError(f"{source}: [condition.{name}] names the same condition as "
                                f"{where[canon]} ({canon}); rename one")
-        define(name, f"[condition.{name}]", Condition(name=name, **{**nominal, **over}))
+        define(name, f"[condition.{name}]", Condition(name, axes, **{**nominal, **over}))
 
     groups: dict[str, list[str]] = {}
     for gname, members in (raw.get("group") or {}).items():
@@ -309,7 +433,7 @@ def parse_conditions(raw: dict[str, Any], source: str = "<conditions>") -> Condi
         if gname in conds:
             raise WmbenchError(f"{source}: group {gname!r} clashes with a condition name")
         groups[gname] = members
-    table = ConditionTable(conditions=conds, groups=groups, source=source)
+    table = ConditionTable(conditions=conds, groups=groups, source=source, axes=axes)
     for gname in groups:  # fail at load time, not at first use
         table.resolve(gname)
     return table

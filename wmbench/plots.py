@@ -47,8 +47,8 @@ def save(fig, path: Path | str) -> Path:
     return F.save(fig, check_out(path))
 
 
-def _one_condition(condition: str, conditions_file) -> object:
-    conds = api.conditions(condition, conditions_file)
+def _one_condition(condition: str, conditions_file, scenario=None) -> object:
+    conds = api.conditions(condition, conditions_file, scenario)
     if len(conds) != 1:
         raise WmbenchError(f"--condition {condition!r} names {len(conds)} conditions; a "
                            "trajectory is drawn for one")
@@ -66,33 +66,35 @@ def trajectory(observers: str | Sequence[str], condition: str = "nominal", seed:
         raise WmbenchError(f"--source must be one of {', '.join(SOURCES)}, got {source!r}")
     if seed < 0:
         raise WmbenchError(f"--seed must be >= 0, got {seed}")
-    cond = _one_condition(condition, conditions_file)
     ep = episode or Episode()
+    cond = _one_condition(condition, conditions_file, ep.scenario)
     st = api.open_store(store)
     kw = {"episode": ep, "conditions_file": conditions_file, "store": st,
           "executor": executor, "reporter": reporter, "budget": budget}
     runs: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     true_xy = None
     sc = ep.scenario
+    # the plant's two position columns (the unicycle's x, y; the quadrotor's x, z)
+    tx, ty = sc.layout.state_columns("_true")[:2]
+    ex, ey = sc.layout.state_columns("_est")[:2]
     if source == "closedloop":
         res = api.closedloop(observers, cond.name, [seed], traces=True, **kw)
         for u in res.units:
             t = st.read("closedloop_steps", u.key).to_pydict()
-            runs[u.observer.name] = (np.column_stack([t["x_true_m"], t["y_true_m"]]),
-                                     np.column_stack([t["x_est_m"], t["y_est_m"]]))
-        path = sc.make_path(ep.n_steps, batch=1).xy[0]
+            runs[u.observer.name] = (np.column_stack([t[tx], t[ty]]),
+                                     np.column_stack([t[ex], t[ey]]))
+        path = sc.plant.reference_xy(sc.make_path(ep.n_steps, batch=1))[0]
     else:
         res = api.replay(observers, cond.name, [seed], **kw)
         log = st.read("trajectories", res.units[0].trajectories.key)
-        true_xy = np.column_stack([log.column("x_true_m").to_numpy(),
-                                   log.column("y_true_m").to_numpy()])
+        true_xy = np.column_stack([log.column(tx).to_numpy(), log.column(ty).to_numpy()])
         for u in res.units:
             t = st.read("replay_steps", u.key).to_pydict()
-            runs[u.observer.name] = (true_xy, np.column_stack([t["x_est_m"], t["y_est_m"]]))
+            runs[u.observer.name] = (true_xy, np.column_stack([t[ex], t[ey]]))
         # expert trajectories may randomize the path: this run's parameters are logged
         over = {c.removeprefix("path_"): np.array([log.column(c)[0].as_py()], dtype=float)
                 for c in log.column_names if c.startswith("path_")}
-        path = sc.make_path(ep.n_steps, overrides=over).xy[0]
+        path = sc.plant.reference_xy(sc.make_path(ep.n_steps, overrides=over))[0]
     what = "closed loop" if source == "closedloop" else "replay"
     return F.trajectory(path, runs, f"{what}, {N.condition(cond.name)}, seed {seed}",
                         closed=sc.path_end == "wrap", true_xy=true_xy)

@@ -27,20 +27,16 @@ import numpy as np
 
 from wmbench.config import CONFIG_DIR, canonical_json, read_toml
 from wmbench.errors import WmbenchError
-from wmbench.vocabulary import CONTROLLERS as CONTROLLER_FAMILIES
+from wmbench.sim.plants import DEFAULT as DEFAULT_PLANT
+from wmbench.sim.plants import UNICYCLE, Plant, make_plant
+from wmbench.sim.plants.unicycle import CONTROLLER_PARAMS  # noqa: F401  (re-exported)
 from wmbench.vocabulary import CROSS_TRACK, OUTAGES, PATH_FAMILIES, REFERENCE_TIMINGS
 from wmbench.vocabulary import PATH_ENDS as ENDS
 
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
 DEFAULT = "paper"
-# Per controller family: parameter -> default (None: filled from the scenario).
-CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
-    "pure_pursuit": {"lookahead": 0.8},
-    "pure_pursuit_time": {"lookahead": 0.8, "timing": "path"},
-    "kanayama": {"gains": [1.5, 6.0, 3.0], "timing": "path"},
-    "stanley": {"gain": 4.0, "softening": 0.5, "wheelbase": 0.25, "max_steer": 1.2,
-                "window": 20},
-}
+# CONTROLLER_PARAMS (the unicycle's controller families: parameter -> default) is
+# imported above; every plant declares its own (``Plant.controllers``).
 PATH_PARAMS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {  # required, optional
     "figure8": (("amplitude",), {"laps": 1}),
     "circle": (("radius",), {"laps": 1}),
@@ -50,7 +46,13 @@ PATH_PARAMS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {  # required, 
                        "speed": None}),
 }
 RANDOMIZED = ("sig_v", "sig_w", "slip", "gyro_bias", "sig_r", "sig_b", "dropout_len",
-              "dropout_period", "n_landmarks")
+              "dropout_period", "n_landmarks")  # the unicycle's; a plant's: randomized()
+
+
+def randomized(plant: Plant) -> tuple[str, ...]:
+    """The condition axes a plant's training data randomizes (all but the sensing range,
+    which the scenario fixes), in the plant's axis order (the draw order)."""
+    return tuple(a for a in plant.axes.names if a != "sensor_range")
 
 
 def _freeze(v: Any) -> Any:
@@ -94,6 +96,7 @@ class Scenario:
     expert_speed: tuple[float, float]
     expert_steps: int  # training-trajectory length
     randomization: tuple  # frozen {condition param: [lo, hi]} of the training data
+    plant: Plant = UNICYCLE  # the robot ([plant]: kind and parameters)
     description: str = field(default="", compare=False)
     source: str = field(default="", compare=False)
 
@@ -104,6 +107,13 @@ class Scenario:
 
     @functools.cached_property
     def _json(self) -> dict[str, Any]:
+        out = self._world_json()
+        if self.plant.kind != DEFAULT_PLANT:  # a unicycle's JSON is the one it always had
+            del out["limits"]  # the plant's own parameters hold its limits
+            out["plant"] = self.plant.to_json()
+        return out
+
+    def _world_json(self) -> dict[str, Any]:
         return {"name": self.name, "dt": self.dt, "steps": self.steps, "speed": self.speed,
                 "limits": {"v": list(self.v_limits), "omega": list(self.omega_limits)},
                 "path": {"family": self.path_family, **_thaw(self.path_params),
@@ -179,16 +189,29 @@ class Scenario:
         return make_path(self.path_family, params, n_samples, self.dt)
 
     def controller_kwargs(self, family: str) -> dict[str, Any]:
-        """make_controller keyword arguments of one family under this scenario."""
+        """The plant's make_controller keyword arguments of one family under this scenario."""
         p = dict(_thaw(self.controller_params).get(family, {}))
-        out: dict[str, Any] = {k: v for k, v in p.items()}
-        if family in ("pure_pursuit", "stanley"):
-            out["end"] = self.path_end
-        if family == "kanayama" and "gains" in out:
-            out["gains"] = tuple(out["gains"])
-        if family in ("pure_pursuit_time", "kanayama"):
-            out["dt"] = self.dt
-        return out
+        return self.plant.controller_kwargs(family, p, self)
+
+    def make_controller(self, family: str, path, v_cmd: np.ndarray, n_steps: int):
+        """A controller of ``family`` driving this scenario's plant on ``path``."""
+        return self.plant.make_controller(family, path, v_cmd, n_steps,
+                                          **self.controller_kwargs(family))
+
+    @property
+    def layout(self):
+        """The plant's layout (state, control, proprioception, exteroception)."""
+        return self.plant.layout
+
+    @property
+    def axes(self):
+        """The condition axes of the plant (wmbench.config.AxisSet)."""
+        return self.plant.axes
+
+    @property
+    def n_channels(self) -> int:
+        """Exteroceptive channels (a position fix, then the landmarks)."""
+        return self.plant.layout.n_channels(self.K)
 
     def columns(self) -> dict[str, Any]:
         return {"scenario": self.name}
@@ -255,7 +278,7 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
                    base_dir: Path | None = None) -> Scenario:
     """Validate a parsed scenario TOML; every defect is one WmbenchError naming the field."""
     where = source
-    _known(raw, ("schema", "scenario", "limits", "path", "controller", "landmarks",
+    _known(raw, ("schema", "scenario", "plant", "limits", "path", "controller", "landmarks",
                  "conventions", "expert"), where)
     if raw.get("schema", 1) != 1:
         raise WmbenchError(f"{where}: schema must be 1, got {raw['schema']!r}")
@@ -271,11 +294,9 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
     speed = _num(f"{where}: speed", sc.get("speed", 1.0), 0.0, strict_lo=True)
 
     lim = _table(raw, "limits", where)
-    _known(lim, ("v", "omega"), f"{where} [limits]")
-    v_lim = _pair(f"{where}: limits.v", lim.get("v", [0.0, 2.5]), 0.0)
-    w_lim = _pair(f"{where}: limits.omega", lim.get("omega", [-3.0, 3.0]))
-    if v_lim[1] <= 0 or not w_lim[0] < 0 < w_lim[1]:
-        raise WmbenchError(f"{where}: limits must allow driving forward and turning both ways")
+    plant = make_plant(_table(raw, "plant", where), lim, where, _pair, dt)
+    _known(lim, plant.limits_keys, f"{where} [limits]")
+    v_lim, w_lim = plant.v_limits, plant.omega_limits
     if speed > v_lim[1]:
         raise WmbenchError(f"{where}: speed {speed:g} m/s is above the actuator limit "
                            f"{v_lim[1]:g} m/s: the path is infeasible")
@@ -297,11 +318,12 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
             values[k] = _num(f"{where}: path.{k}", v, 0.0, strict_lo=True)
 
     ctl = dict(_table(raw, "controller", where))
-    default = _choice(f"{where}: controller.default", ctl.pop("default", "pure_pursuit"),
-                      CONTROLLER_FAMILIES)
-    _known(ctl, CONTROLLER_FAMILIES, f"{where} [controller]")
+    families = tuple(plant.controllers)
+    default = _choice(f"{where}: controller.default",
+                      ctl.pop("default", plant.default_controller), families)
+    _known(ctl, families, f"{where} [controller]")
     cparams: dict[str, dict[str, Any]] = {}
-    for fam, defaults in CONTROLLER_PARAMS.items():
+    for fam, defaults in plant.controllers.items():
         given = ctl.get(fam, {})
         if not isinstance(given, dict):
             raise WmbenchError(f"{where}: [controller.{fam}] must be a table")
@@ -317,8 +339,10 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
                 p[k] = [_num(w, x, 0.0) for x in v]
             elif k == "window":
                 p[k] = _int(w, v, 1, 10_000)
+            elif k in ("softening", "kd", "k_rate"):
+                p[k] = _num(w, v, 0.0)
             else:
-                p[k] = _num(w, v, 0.0, strict_lo=k != "softening")
+                p[k] = _num(w, v, 0.0, strict_lo=True)
         cparams[fam] = p
 
     lm = dict(_table(raw, "landmarks", where))
@@ -373,10 +397,14 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
     rnd = ex.get("randomization", {})
     if not isinstance(rnd, dict):
         raise WmbenchError(f"{where}: [expert.randomization] must be a table")
-    _known(rnd, RANDOMIZED, f"{where} [expert.randomization]")
+    rand_axes = randomized(plant)
+    extra = sorted(set(rnd) - set(rand_axes))
+    if extra and plant.kind != DEFAULT_PLANT:
+        raise WmbenchError(f"{where} [expert.randomization]: {plant.axes.lacks(extra[0])}")
+    _known(rnd, rand_axes, f"{where} [expert.randomization]")
     randomization = {k: list(_pair(f"{where}: expert.randomization.{k}", v))
                      for k, v in rnd.items()}
-    missing = [k for k in RANDOMIZED if k not in randomization]
+    missing = [k for k in rand_axes if k not in randomization]
     if missing:
         raise WmbenchError(f"{where}: [expert.randomization] lacks {', '.join(missing)}")
     nl = randomization["n_landmarks"]
@@ -390,8 +418,8 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
         controller_params=_freeze(cparams), landmarks=points, landmark_map=_freeze(made),
         sensor_range=sensor_range, cross_track=cross, outage=outage,
         expert_path=_freeze(expert_path), expert_speed=ex_speed, expert_steps=ex_steps,
-        randomization=_freeze(randomization), description=str(sc.get("description", "")),
-        source=source)
+        randomization=_freeze(randomization), plant=plant,
+        description=str(sc.get("description", "")), source=source)
     check_feasible(s)
     return s
 
@@ -427,31 +455,15 @@ def _waypoints(path: dict, where: str, base_dir: Path | None, speed: float
 
 
 def check_feasible(s: Scenario) -> None:
-    """Reject worlds no controller could track or sense: one clear line each."""
+    """Reject worlds no controller could track or sense (the plant's checks: the path's
+    speed and turns against its limits, the map against the sensing range): one clear
+    line each."""
     where = s.source or s.name
     try:
         path = s.make_path(s.steps, batch=1)
     except ValueError as e:
         raise WmbenchError(f"{where}: path: {e}") from None
-    v_ref = float(path.speed.max())
-    if v_ref > s.v_limits[1] + 1e-9:
-        raise WmbenchError(f"{where}: the path's own speed reaches {v_ref:.3g} m/s, above the "
-                           f"actuator limit {s.v_limits[1]:g} m/s: infeasible")
-    w_lo, w_hi = s.omega_limits
-    # each turning direction against its own limit: at the commanded speed (the pursuit
-    # and Stanley trackers) and at the path's own timing (the time-indexed ones)
-    for what, w in ((f"at {s.speed:g} m/s the path's tightest bend", path.curvature * s.speed),
-                    ("the path's own yaw rate", path.omega)):
-        left, right = float(max(w.max(), 0.0)), float(max(-w.min(), 0.0))
-        if left > w_hi + 1e-9 or right > -w_lo + 1e-9:
-            need, lim, side = (left, w_hi, "left") if left > w_hi + 1e-9 else \
-                (right, -w_lo, "right")
-            raise WmbenchError(f"{where}: {what} needs {need:.3g} rad/s turning {side}, "
-                               f"beyond the turn-rate limit {lim:g} rad/s: infeasible")
-    d = np.linalg.norm(path.xy[0][:, None, :] - s.landmark_xy[None], axis=-1)
-    if not (d <= s.sensor_range).any():
-        raise WmbenchError(f"{where}: no landmark is within the sensing range "
-                           f"({s.sensor_range:g} m) of any point of the path")
+    s.plant.check_feasible(s, path)
 
 
 # ---------------------------------------------------------------------------- loading

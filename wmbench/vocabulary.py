@@ -11,7 +11,11 @@ from __future__ import annotations
 # observer see is taken relative to the plant's step.
 TIMINGS = ("paper", "causal")
 
-# Controllers a scenario or --controller may name (wmbench.sim.controllers).
+# The robots a scenario's [plant] table may name (wmbench.sim.plants), the default first.
+PLANTS = ("unicycle",)
+
+# Controllers a scenario or --controller may name (wmbench.sim.controllers and each
+# plant's own).
 CONTROLLERS = ("pure_pursuit", "pure_pursuit_time", "kanayama", "stanley")
 # The controller of policy-coupled rollouts (its reference point advances with time).
 POLICY_CONTROLLER = "pure_pursuit_time"

@@ -46,3 +46,16 @@ def test_kanayama_and_pure_pursuit_rows_stay_apart_and_seeds_count_once(tmp_path
                 "max(n_seeds) AS hi, any_value(timing) AS t, any_value(steps) AS st "
                 "FROM closedloop WHERE controller = 'pure_pursuit'")
     assert (r["a"], r["lo"], r["hi"], r["t"]) == (2, 20, 20, "paper") and r["st"] > 0
+
+
+def test_every_view_has_a_plant_column_the_unicycles_from_the_view(tmp_path):
+    """A unicycle's tables are written without a plant column (their bytes are what they
+    were before the plant seam); the views give them the plant ``unicycle``."""
+    import pyarrow.parquet as pq
+
+    store = tmp_path / "s"
+    _mean(store, "--seeds", "2", "--traces")
+    assert wm(store, "replay", "-o", "dr", "-c", "nominal", "--seeds", "2").exit_code == 0
+    for view in ("closedloop", "closedloop_steps", "replay", "replay_steps", "trajectories"):
+        assert _sql(store, f"SELECT DISTINCT plant FROM {view}") == [{"plant": "unicycle"}]
+    assert not any("plant" in pq.read_schema(f).names for f in store.rglob("*.parquet"))

@@ -15,8 +15,11 @@ from wmbench.protocols.control_scores import (
 )
 from wmbench.protocols.episode import run_episodes
 from wmbench.scenario import load_scenario
-from wmbench.sim.controllers import CONTROLLERS, make_controller
+from wmbench.sim.controllers import make_controller
 from wmbench.sim.noise import draw_world
+from wmbench.sim.plants import UNICYCLE
+
+CONTROLLERS = tuple(UNICYCLE.controllers)  # the unicycle's four
 
 SC = load_scenario("paper")
 T = 220

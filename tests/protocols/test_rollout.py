@@ -223,7 +223,7 @@ def test_policy_rollout_is_the_closed_loop_restarted_without_measurements(timing
     policy rollout from the fork at t must reproduce its estimates and true states."""
     t, H = 60, 80
     cs = _conds("nominal,compound")
-    dark = [dataclasses.replace(c, dropout_len=T - t - 1, dropout_period=T) for c in cs]
+    dark = [c.replace(dropout_len=T - t - 1, dropout_period=T) for c in cs]
     w = draw_world(dark, [4, 5], "replay", T, True, SC)
     w = dataclasses.replace(w, phase=np.full(2, t + 1))  # outage = steps t+1 .. T-1
     assert not w.outage(SC.outage)[:, : t + 1].any() and w.outage(SC.outage)[:, t + 1 :].all()
@@ -246,9 +246,9 @@ def test_policy_rollout_with_updates_every_k_is_the_closed_loop_measured_every_k
     t, H = 60, 80
     cs = _conds("nominal,compound")
     if k == 1:
-        sched = [dataclasses.replace(c, dropout_len=0, dropout_period=T) for c in cs]
+        sched = [c.replace(dropout_len=0, dropout_period=T) for c in cs]
     else:
-        sched = [dataclasses.replace(c, dropout_len=k - 1, dropout_period=k) for c in cs]
+        sched = [c.replace(dropout_len=k - 1, dropout_period=k) for c in cs]
     sc = dataclasses.replace(SC, outage="paper")  # windows from the phase on, none before
     w = draw_world(sched, [4, 5], "replay", T, True, sc)
     w = dataclasses.replace(w, phase=np.full(2, t + 1))  # dark: t+1..t+k-1, t+k+1.., ...

@@ -458,7 +458,7 @@ def test_make_controller_names_and_params():
     v = np.array([1.0])
     kinds = {"pure_pursuit": PurePursuit, "pure_pursuit_time": TimeIndexedPurePursuit,
              "kanayama": Kanayama, "stanley": Stanley}
-    for name in CONTROLLERS:
+    for name in kinds:
         assert isinstance(make_controller(name, path, v, 50), kinds[name])
     c = make_controller("stanley", path, v, 50, gain=2.0, end="wrap")
     assert c.gain == 2.0 and c.end == "wrap" and c.wheelbase == 0.25

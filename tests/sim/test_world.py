@@ -77,9 +77,7 @@ def test_sensing_respects_active_subset_and_outage():
 @pytest.mark.parametrize("n_lm", [0, 2, 5, 8])
 def test_active_subset_size(n_lm):
     c = load_conditions().conditions["nominal"]
-    from dataclasses import replace
-
-    c = replace(c, n_landmarks=n_lm)
+    c = c.replace(n_landmarks=n_lm)
     w = draw_world([c] * 20, list(range(20)), "t", 50, False, SC)
     assert (w.active.sum(1) == n_lm).all()
     if 0 < n_lm < 8:

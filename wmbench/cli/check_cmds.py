@@ -10,6 +10,7 @@ import typer
 from wmbench.cli.common import (
     Csv,
     Json,
+    Scenario,
     cli_command,
     complete_observers,
     emit_json,
@@ -25,11 +26,13 @@ from wmbench.cli.common import (
 def check(observers: Annotated[str, typer.Argument(
         help="Observer names, groups or module:Class(key=value), comma-separated.",
         autocompletion=complete_observers)],
-        json: Json = False, csv: Csv = False) -> None:
+        scenario: Scenario = None, json: Json = False, csv: Csv = False) -> None:
     """Run the conformance checks on observers (shapes, finiteness, no mutation, determinism,
-    batch invariance, forks). Exit code 1 when a check fails."""
+    batch invariance, forks) in a scenario's world and plant (default: paper). Exit code 1
+    when a check fails."""
     from rich.table import Table
 
+    from wmbench import api
     from wmbench.observers import registry
     from wmbench.observers.testing import run_checks
     from wmbench.runs.kinds.learned import CheckpointUnit
@@ -38,7 +41,8 @@ def check(observers: Annotated[str, typer.Argument(
     one_output(json=json, csv=csv)
     store = get_store()
     out = {}
-    for spec in registry.resolve(observers):
+    sc = api.load(scenario)
+    for spec in registry.resolve(observers, sc):
         params = None
         if spec.model is not None:
             ck = CheckpointUnit(spec.model)
@@ -47,7 +51,7 @@ def check(observers: Annotated[str, typer.Argument(
 
                 raise WmbenchError(f"no checkpoint for {spec.name}; run `{ck.command()}` first")
             params = _params(store, spec)
-        out[spec.name] = run_checks(spec.make(params))
+        out[spec.name] = run_checks(spec.make(params), scenario=sc)
     failed = any(not r.ok for rs in out.values() for r in rs)
     if json:  # keyed by observer name: no "store" key mixed in
         emit_json({name: [{"check": r.name, "ok": r.ok, "message": r.message} for r in rs]

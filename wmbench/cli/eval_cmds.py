@@ -53,7 +53,7 @@ def configs_json(conditions_file, ep) -> dict:
     """The config files a run used (conditions file, scenario file)."""
     from wmbench.config import find_config
 
-    return {"conditions": find_config("conditions.toml", conditions_file,
+    return {"conditions": find_config(ep.scenario.axes.conditions_file, conditions_file,
                                       "--conditions-file").to_json(),
             "scenario": {"name": ep.scenario.name, "path": ep.scenario.source or None}}
 

@@ -22,12 +22,12 @@ INPUT_WEIGHTS = ("W_ih", "W_dbc", "W_in")  # first axis = features
 
 def param_shapes(arch: ArchSpec, F: int) -> dict[str, tuple[int, ...]]:
     """Tensor shapes of one model with F input features (see wmbench.learned.model)."""
-    H = arch.hidden
+    H, n = arch.hidden, arch.n_out
     if arch.arch == "gru":
         return {"W_ih": (F, 3 * H), "b_ih": (3 * H,), "W_rz": (H, 2 * H), "b_rz": (2 * H,),
-                "W_n": (H, H), "b_n": (H,), "W_o": (H, 3), "b_o": (3,)}
+                "W_n": (H, H), "b_n": (H,), "W_o": (H, n), "b_o": (n,)}
     return {"W_dbc": (F, 3 * H), "b_dbc": (3 * H,), "W_in": (F, H), "A_log": (H,),
-            "W_o": (H, 3), "b_o": (3,)}
+            "W_o": (H, n), "b_o": (n,)}
 
 
 def check_shapes(params: Mapping, arch: ArchSpec, F: int) -> str | None:

@@ -30,7 +30,7 @@ from wmbench.observers.analytic import EKF, DeadReckoning
 from wmbench.observers.protocol import ObserverContext
 from wmbench.protocols.episode import run_episodes
 from wmbench.protocols.replay import run_observer
-from wmbench.sim.noise import PARAMS, draw_run, run_seed_sequence, stack_world
+from wmbench.sim.noise import draw_run, run_seed_sequence, stack_world
 from wmbench.vocabulary import ANCHORS
 
 if TYPE_CHECKING:
@@ -99,12 +99,16 @@ def dataset_spec(entry, split: str) -> DatasetSpec:
 
 
 def draw_params(rng: np.random.Generator, scenario) -> dict[str, float]:
-    """One domain-randomized condition (the scenario's ranges, drawn in RANDOMIZED order)."""
+    """One domain-randomized condition (the scenario's ranges, drawn in the plant's axis
+    order: the unicycle's is RANDOMIZED; integer axes inclusive)."""
+    from wmbench.scenario import randomized
+
     ranges = scenario.randomization_ranges()
+    axes = scenario.plant.axes.by_name
     out: dict[str, float] = {}
-    for p in RANDOMIZED:
+    for p in randomized(scenario.plant):
         lo, hi = ranges[p]
-        out[p] = (float(rng.integers(int(lo), int(hi) + 1)) if p in INTEGER_PARAMS
+        out[p] = (float(rng.integers(int(lo), int(hi) + 1)) if axes[p].integer
                   else float(rng.uniform(lo, hi)))
     out["sensor_range"] = scenario.sensor_range
     return out
@@ -112,26 +116,32 @@ def draw_params(rng: np.random.Generator, scenario) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class Dataset:
-    """Arrays of one dataset artifact. N trajectories, T steps, K landmarks."""
+    """Arrays of one dataset artifact. N trajectories, T steps, C channels, n state and p
+    proprioception components (the plant's layout; the unicycle's C = K, n = 3, p = 2)."""
 
-    target: np.ndarray  # (N, T, 3) true state each estimate is scored against
-    pose0: np.ndarray  # (N, 3) true start pose (the observers' init)
-    u_odo: np.ndarray  # (N, T, 2)
-    z: np.ndarray  # (N, T, K, 2) after carving
-    mask: np.ndarray  # (N, T, K) bool, after carving
+    target: np.ndarray  # (N, T, n) true state each estimate is scored against
+    pose0: np.ndarray  # (N, n) true start state (the observers' init)
+    u_odo: np.ndarray  # (N, T, p)
+    z: np.ndarray  # (N, T, C, 2) after carving
+    mask: np.ndarray  # (N, T, C) bool, after carving
     extra: np.ndarray  # (N, T) bool, inside the carved extra outage
-    anchors: dict[str, np.ndarray]  # "dr", "ekf": (N, T, 3) anchor estimates
-    p_diag: np.ndarray  # (N, T, 3) EKF covariance diagonal
+    anchors: dict[str, np.ndarray]  # "dr", "ekf": (N, T, n) anchor estimates
+    p_diag: np.ndarray  # (N, T, n) EKF covariance diagonal
     params: dict[str, np.ndarray]  # per trajectory condition, (N,) each
     dt: float  # s, the scenario's time step
     landmarks: np.ndarray  # (K, 2) m, the scenario's map
+    plant: Any = None  # the scenario's plant (None: the unicycle)
 
     @property
     def n(self) -> int:
         return self.target.shape[0]
 
+    @property
+    def layout_id(self) -> str:
+        return "unicycle" if self.plant is None else self.plant.layout.id
+
     def context(self) -> ObserverContext:
-        return ObserverContext.from_params(self.params, self.landmarks, self.dt)
+        return ObserverContext.from_params(self.params, self.landmarks, self.dt, self.plant)
 
 
 def carve(mask: np.ndarray, z: np.ndarray, carving: dict[str, Any] | None, stream: str | None,
@@ -177,7 +187,7 @@ def simulate(spec: DatasetSpec, tick=lambda n=1: None) -> Dataset:
     log, _ = run_episodes(world, sc, expert_controller(sc), spec.timing, None,
                           progress=lambda k: tick())
     mask, z, extra = carve(log.mask, log.z, spec.carving, spec.carve_stream)
-    ctx = ObserverContext.from_params(world.params, sc.landmark_xy, sc.dt)
+    ctx = ObserverContext.from_params(world.params, sc.landmark_xy, sc.dt, sc.plant)
     pose0 = log.states[:, 0].copy()
     dr, _ = run_observer(DeadReckoning(), pose0, ctx, log.u_odo, z, mask,
                          progress=lambda k: tick())
@@ -186,33 +196,44 @@ def simulate(spec: DatasetSpec, tick=lambda n=1: None) -> Dataset:
     p_diag = np.stack([np.diagonal(states[k]["P"], axis1=1, axis2=2) for k in range(T)], 1)
     return Dataset(target=log.target, pose0=pose0, u_odo=log.u_odo, z=z, mask=mask,
                    extra=extra, anchors={"dr": dr, "ekf": ekf}, p_diag=p_diag,
-                   params={p: world.params[p] for p in PARAMS}, dt=sc.dt,
-                   landmarks=sc.landmark_xy)
+                   params=dict(world.params), dt=sc.dt, landmarks=sc.landmark_xy,
+                   plant=sc.plant)
+
+
+def _layout(plant):
+    from wmbench.sim.plants import UNICYCLE
+
+    return (plant or UNICYCLE).layout
 
 
 def to_table(ds: Dataset) -> pa.Table:
-    """Per-step wide table: traj, step, targets, odometry, z/mask, anchors, P diag, params."""
+    """Per-step wide table: traj, step, targets, proprioception, channels, anchors, P diag,
+    start state, params (columns named by the plant's layout; another plant than the
+    unicycle adds ``plant``)."""
     N, T = ds.target.shape[:2]
-    K = ds.mask.shape[2]
+    lay = _layout(ds.plant)
+    K = ds.mask.shape[2] - int(lay.fix)
     cols: dict[str, Any] = {"traj": np.repeat(np.arange(N), T), "step": np.tile(np.arange(T), N)}
     flat = lambda a: a.reshape(N * T, *a.shape[2:])  # noqa: E731
     tg = flat(ds.target)
-    cols |= {"x_true_m": tg[:, 0], "y_true_m": tg[:, 1], "theta_true_rad": tg[:, 2]}
+    cols |= {c: tg[:, i] for i, c in enumerate(lay.state_columns("_true"))}
     uo = flat(ds.u_odo)
-    cols |= {"v_odo": uo[:, 0], "omega_odo": uo[:, 1]}
+    cols |= {c: uo[:, i] for i, c in enumerate(lay.proprio_columns())}
     z, m = flat(ds.z), flat(ds.mask)
-    for i in range(K):
-        cols[f"r{i}_m"], cols[f"b{i}_rad"], cols[f"m{i}"] = z[:, i, 0], z[:, i, 1], m[:, i]
+    for i, (c0, c1, cm) in enumerate(lay.channel_columns(K)):
+        cols[c0], cols[c1], cols[cm] = z[:, i, 0], z[:, i, 1], m[:, i]
     cols["extra_outage"] = flat(ds.extra)
     for a in ANCHORS:
         p = flat(ds.anchors[a])
-        cols |= {f"{a}_x_m": p[:, 0], f"{a}_y_m": p[:, 1], f"{a}_theta_rad": p[:, 2]}
+        cols |= {f"{a}_{c}": p[:, i] for i, c in enumerate(lay.state_columns())}
     pd = flat(ds.p_diag)
-    cols |= {"ekf_pxx": pd[:, 0], "ekf_pyy": pd[:, 1], "ekf_ptt": pd[:, 2]}
-    for j, c in enumerate(("x0_m", "y0_m", "theta0_rad")):
+    cols |= {f"ekf_{q.cov}": pd[:, i] for i, q in enumerate(lay.state)}
+    for j, c in enumerate(lay.state_columns("0")):
         cols[c] = np.repeat(ds.pose0[:, j], T)
     for p, v in ds.params.items():
         cols[p] = np.repeat(v, T)
+    if ds.plant is not None and ds.plant.kind != "unicycle":
+        cols["plant"] = [ds.plant.kind] * (N * T)
     return pa.table(cols)
 
 
@@ -223,21 +244,24 @@ def from_table(t: pa.Table, spec: DatasetSpec, key: str = "?") -> Dataset:
     if t.num_rows != n * T:
         raise WmbenchError(f"{where} is corrupted (rows {t.num_rows} != {n * T}); "
                            "rerun with --force")
-    K = sum(1 for c in t.column_names if c.startswith("m") and c[1:].isdigit())
+    sc = spec.scenario
+    lay = sc.layout
+    K = lay.landmark_count(t.column_names)
     try:
         col = lambda c: t.column(c).to_numpy().reshape(n, T)  # noqa: E731
         st = lambda *cs: np.stack([col(c) for c in cs], -1)  # noqa: E731
+        chans = lay.channel_columns(K)
         return Dataset(
-            target=st("x_true_m", "y_true_m", "theta_true_rad"),
-            pose0=st("x0_m", "y0_m", "theta0_rad")[:, 0],
-            u_odo=st("v_odo", "omega_odo"),
-            z=np.stack([st(f"r{i}_m", f"b{i}_rad") for i in range(K)], 2),
-            mask=st(*[f"m{i}" for i in range(K)]).astype(bool),
+            target=st(*lay.state_columns("_true")),
+            pose0=st(*lay.state_columns("0"))[:, 0],
+            u_odo=st(*lay.proprio_columns()),
+            z=np.stack([st(a, b) for a, b, _ in chans], 2),
+            mask=st(*[m for _, _, m in chans]).astype(bool),
             extra=col("extra_outage").astype(bool),
-            anchors={a: st(f"{a}_x_m", f"{a}_y_m", f"{a}_theta_rad") for a in ANCHORS},
-            p_diag=st("ekf_pxx", "ekf_pyy", "ekf_ptt"),
-            params={p: col(p)[:, 0] for p in PARAMS}, dt=spec.scenario.dt,
-            landmarks=spec.scenario.landmark_xy,
+            anchors={a: st(*[f"{a}_{c}" for c in lay.state_columns()]) for a in ANCHORS},
+            p_diag=st(*[f"ekf_{q.cov}" for q in lay.state]),
+            params={p: col(p)[:, 0] for p in sc.axes.names}, dt=sc.dt,
+            landmarks=sc.landmark_xy, plant=sc.plant,
         )
     except (KeyError, ValueError, pa.ArrowException) as e:
         raise WmbenchError(f"{where} is corrupted ({str(e).splitlines()[0][:120]}); "

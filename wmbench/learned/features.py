@@ -1,6 +1,8 @@
 """Per-step input features of the residual observers (docs/study.md: Observers). numpy only.
 
-Full layout (F = 2 + 4K + 1 + 4 + 3 = 42 for the paper's K = 8 landmarks):
+The layout follows the plant's (``wmbench.sim.plants.layout``, by id; the default is the
+unicycle's). The unicycle's full layout (F = 2 + 4K + 1 + 4 + 3 = 42 for the paper's
+K = 8 landmarks):
 
 * ``dv, dw``: odometry increments (v_odo dt, omega_odo dt)
 * per landmark i: ``r{i}`` = r / 6 * m, ``sinb{i}`` = sin(b) * m, ``cosb{i}`` = cos(b) * m,
@@ -9,8 +11,15 @@ Full layout (F = 2 + 4K + 1 + 4 + 3 = 42 for the paper's K = 8 landmarks):
 * ``ax, ay, asin, acos``: the anchor's pose this step (x / 5, y / 5, sin theta, cos theta)
 * ``pxx, pyy, ptt``: the EKF covariance diagonal (EKF-anchored models only)
 
-A model uses a subset (``feature_names``): DR-anchored models drop ``pxx, pyy, ptt``
-(F = 39); the no-mask ablation drops ``m{i}`` and ``any`` (F = 30 DR / 33 EKF).
+Another plant's: its proprioception times dt (the bicycle's ``dv, dd`` or ``dv, dw``, the
+quadrotor's ``dfx, dfz, dw``), a position fix channel first where it has one (``fixx,
+fixz`` = x / 5 * m, z / 5 * m, and ``mfix``), the landmark channels as above, ``any``,
+its anchor state (a position or velocity divided by its scale, an angle as sin and cos:
+the quadrotor's ``ax, az, asin, acos, avx, avz, aw``) and its covariance diagonal.
+
+A model uses a subset (``feature_names``): DR-anchored models drop the covariance
+diagonal (F = 39 for the unicycle); the no-mask ablation drops the masks and ``any``
+(F = 30 DR / 33 EKF).
 """
 
 from __future__ import annotations
@@ -21,61 +30,100 @@ import numpy as np
 
 POS_SCALE = 5.0  # m; the anchor position feature is x / 5, y / 5
 SENSOR_RANGE_SCALE = 6.0  # m; the range feature is r / 6
+UNICYCLE = "unicycle"
 
 
-@functools.lru_cache(maxsize=16)
-def all_feature_names(K: int = 8) -> tuple[str, ...]:
-    """The full layout for a map of K landmarks (F = 4 K + 10)."""
-    names = ["dv", "dw"]
+def _layout(plant: str):
+    from wmbench.sim.plants import layout
+
+    return layout(plant)
+
+
+@functools.lru_cache(maxsize=64)
+def all_feature_names(K: int = 8, plant: str = UNICYCLE) -> tuple[str, ...]:
+    """The full layout for a map of K landmarks and a plant layout (the unicycle's:
+    F = 4 K + 10)."""
+    lay = _layout(plant)
+    names = [q.feature for q in lay.proprio]
+    if lay.fix:
+        names += ["fixx", "fixz", "mfix"]
     for i in range(K):
         names += [f"r{i}", f"sinb{i}", f"cosb{i}", f"m{i}"]
-    return tuple(names + ["any", "ax", "ay", "asin", "acos", "pxx", "pyy", "ptt"])
+    names.append("any")
+    for q in lay.state:
+        names += [f"{q.feature}sin", f"{q.feature}cos"] if q.angle else [q.feature]
+    return tuple(names + [q.cov for q in lay.state])
 
 
-def feature_names(anchor: str, mask_features: bool = True, K: int = 8) -> list[str]:
-    """The feature columns a model with this anchor, mask flag and map size sees, in order."""
-    drop = set() if anchor == "ekf" else {"pxx", "pyy", "ptt"}
+def _mask_names(K: int, plant: str) -> set[str]:
+    return {f"m{i}" for i in range(K)} | {"any"} | ({"mfix"} if _layout(plant).fix else set())
+
+
+def feature_names(anchor: str, mask_features: bool = True, K: int = 8,
+                  plant: str = UNICYCLE) -> list[str]:
+    """The feature columns a model with this anchor, mask flag, map size and plant layout
+    sees, in order."""
+    drop = set() if anchor == "ekf" else {q.cov for q in _layout(plant).state}
     if not mask_features:
-        drop |= {f"m{i}" for i in range(K)} | {"any"}
-    return [n for n in all_feature_names(K) if n not in drop]
+        drop |= _mask_names(K, plant)
+    return [n for n in all_feature_names(K, plant) if n not in drop]
 
 
-def feature_index(names: list[str], K: int = 8) -> np.ndarray:
+def feature_index(names: list[str], K: int = 8, plant: str = UNICYCLE) -> np.ndarray:
     """Column indices of ``names`` in the full layout."""
-    pos = {n: i for i, n in enumerate(all_feature_names(K))}
+    pos = {n: i for i, n in enumerate(all_feature_names(K, plant))}
     return np.array([pos[n] for n in names], dtype=np.int64)
 
 
 def full_features(u_odo: np.ndarray, z: np.ndarray, mask: np.ndarray, pose: np.ndarray,
-                  p_diag: np.ndarray | None, dt, dtype=np.float32) -> np.ndarray:
-    """All 4 K + 10 feature columns (``dtype``). Leading axes (...) are free ((B,) or (B, T)).
+                  p_diag: np.ndarray | None, dt, dtype=np.float32, plant: str = UNICYCLE
+                  ) -> np.ndarray:
+    """All feature columns (``dtype``). Leading axes (...) are free ((B,) or (B, T)).
 
-    u_odo (..., 2) m/s, rad/s; z (..., K, 2) m, rad; mask (..., K) bool;
-    pose (..., 3) the anchor's estimate; p_diag (..., 3) EKF covariance diagonal or None;
-    dt: the scenario's time step, s (a float or an array broadcasting against u_odo).
+    u_odo (..., p) the proprioception; z (..., C, 2), mask (..., C) bool the channels;
+    pose (..., n) the anchor's estimate; p_diag (..., n) the EKF covariance diagonal or
+    None; dt: the scenario's time step, s (a float or an array broadcasting against
+    u_odo). The unicycle's (p = 2, C = K, n = 3) are the study's.
     """
+    lay = _layout(plant)
     lead = u_odo.shape[:-1]
-    K = z.shape[-2]
+    C = z.shape[-2]
+    nf = int(lay.fix)
+    K = C - nf
     m = mask.astype(np.float64)
-    out = np.zeros((*lead, len(all_feature_names(K))), dtype=dtype)
-    out[..., 0:2] = u_odo * dt
-    lm = np.stack([z[..., 0] / SENSOR_RANGE_SCALE * m, np.sin(z[..., 1]) * m,
-                   np.cos(z[..., 1]) * m, m], axis=-1)  # (..., K, 4)
-    k4 = 4 * z.shape[-2]
-    out[..., 2: 2 + k4] = lm.reshape(*lead, k4)
-    j = 2 + k4
+    out = np.zeros((*lead, len(all_feature_names(K, plant))), dtype=dtype)
+    P = lay.n_proprio
+    out[..., 0:P] = u_odo * dt
+    j = P
+    if nf:
+        out[..., j] = z[..., 0, 0] / POS_SCALE * m[..., 0]
+        out[..., j + 1] = z[..., 0, 1] / POS_SCALE * m[..., 0]
+        out[..., j + 2] = m[..., 0]
+        j += 3
+    zl, ml = (z[..., nf:, :], m[..., nf:]) if nf else (z, m)
+    lm = np.stack([zl[..., 0] / SENSOR_RANGE_SCALE * ml, np.sin(zl[..., 1]) * ml,
+                   np.cos(zl[..., 1]) * ml, ml], axis=-1)  # (..., K, 4)
+    k4 = 4 * K
+    out[..., j: j + k4] = lm.reshape(*lead, k4)
+    j += k4
     out[..., j] = mask.any(axis=-1)
-    out[..., j + 1] = pose[..., 0] / POS_SCALE
-    out[..., j + 2] = pose[..., 1] / POS_SCALE
-    out[..., j + 3] = np.sin(pose[..., 2])
-    out[..., j + 4] = np.cos(pose[..., 2])
+    j += 1
+    for i, q in enumerate(lay.state):
+        if q.angle:
+            out[..., j] = np.sin(pose[..., i])
+            out[..., j + 1] = np.cos(pose[..., i])
+            j += 2
+        else:
+            out[..., j] = pose[..., i] / q.scale
+            j += 1
     if p_diag is not None:
-        out[..., j + 5: j + 8] = p_diag
+        out[..., j: j + lay.n_state] = p_diag
     return out
 
 
-def features(u_odo, z, mask, pose, p_diag, names: list[str], dt, dtype=np.float32
-             ) -> np.ndarray:
+def features(u_odo, z, mask, pose, p_diag, names: list[str], dt, dtype=np.float32,
+             plant: str = UNICYCLE) -> np.ndarray:
     """The model's own feature columns (..., F)."""
-    K = z.shape[-2]
-    return full_features(u_odo, z, mask, pose, p_diag, dt, dtype)[..., feature_index(names, K)]
+    K = z.shape[-2] - int(_layout(plant).fix)
+    return full_features(u_odo, z, mask, pose, p_diag, dt, dtype, plant)[
+        ..., feature_index(names, K, plant)]

@@ -7,8 +7,10 @@ weights are padded to the full 42-column feature layout (rows of features a mode
 does not see are zero, and so are those input columns, so they never receive a
 gradient: a padded model computes exactly what the compact one does).
 
-GRU: W_ih (F, 3H), b_ih (3H), W_rz (H, 2H), b_rz (2H), W_n (H, H), b_n (H), W_o (H, 3), b_o (3)
-SSM: W_dbc (F, 3H) = [W_d | W_B | W_C], b_dbc (3H), W_in (F, H), A_log (H), W_o (H, 3), b_o (3)
+GRU: W_ih (F, 3H), b_ih (3H), W_rz (H, 2H), b_rz (2H), W_n (H, H), b_n (H), W_o (H, n), b_o (n)
+SSM: W_dbc (F, 3H) = [W_d | W_B | W_C], b_dbc (3H), W_in (F, H), A_log (H), W_o (H, n), b_o (n)
+
+n is the plant's state width (the unicycle's 3: x, y, theta; the quadrotor's 6).
 """
 
 from __future__ import annotations
@@ -97,7 +99,7 @@ def init_params(arch: ArchSpec, F: int, seed: int, init: str = "uniform",
     if init not in INITS:
         raise ValueError(f"unknown init {init!r}; known: {INITS}")
     p["W_o"] = torch.randn(shapes["W_o"], generator=g) * arch.readout_std
-    p["b_o"] = torch.zeros(3)
+    p["b_o"] = torch.zeros(arch.n_out)
     return {n: p[n].float().to(DTYPES[dtype]).contiguous() for n in shapes}
 
 
@@ -112,11 +114,11 @@ def check_params(params: dict[str, Tensor], arch: ArchSpec, F: int) -> str | Non
 
 
 # ---------------------------------------------------------------------------- stacking
-def stack(params: list[dict[str, Tensor]], names: list[list[str]], K: int = 8
-          ) -> dict[str, Tensor]:
+def stack(params: list[dict[str, Tensor]], names: list[list[str]], K: int = 8,
+          plant: str = "unicycle") -> dict[str, Tensor]:
     """Stack single models (compact feature rows ``names[m]``) into padded (M, ...) tensors
-    over the full layout of a K-landmark map."""
-    full = len(all_feature_names(K))
+    over the full layout of a K-landmark map of a plant layout."""
+    full = len(all_feature_names(K, plant))
     out: dict[str, Tensor] = {}
     for n in params[0]:
         parts = []
@@ -124,17 +126,17 @@ def stack(params: list[dict[str, Tensor]], names: list[list[str]], K: int = 8
             t = p[n]
             if n in INPUT_WEIGHTS:
                 pad = t.new_zeros((full, t.shape[1]))
-                pad[torch.from_numpy(feature_index(nm, K))] = t
+                pad[torch.from_numpy(feature_index(nm, K, plant))] = t
                 t = pad
             parts.append(t[None] if n not in VECTORS else t[None, None])
         out[n] = torch.cat(parts).contiguous()
     return out
 
 
-def unstack(stacked: dict[str, Tensor], m: int, names: list[str], K: int = 8
-            ) -> dict[str, Tensor]:
+def unstack(stacked: dict[str, Tensor], m: int, names: list[str], K: int = 8,
+            plant: str = "unicycle") -> dict[str, Tensor]:
     """Model m back to compact tensors (a copy)."""
-    idx = torch.from_numpy(feature_index(names, K))
+    idx = torch.from_numpy(feature_index(names, K, plant))
     out = {}
     for n, t in stacked.items():
         t = t[m]
@@ -149,7 +151,7 @@ def unstack(stacked: dict[str, Tensor], m: int, names: list[str], K: int = 8
 # ---------------------------------------------------------------------------- forward
 def residual_sequence(arch: str, P: dict[str, Tensor], x: Tensor,
                       sel: Tensor | None = None) -> Tensor:
-    """Residuals r_t for whole sequences. x (M, B, T, F) -> (M, B, T, 3).
+    """Residuals r_t for whole sequences. x (M, B, T, F) -> (M, B, T, n).
 
     ``sel`` (M, 1, 1): 1 for selective SSMs, 0 for the non-selective ablation (it keeps
     W_d, W_B, W_C at zero by cutting their gradient). Uses the custom-backward
@@ -172,12 +174,12 @@ def residual_sequence(arch: str, P: dict[str, Tensor], x: Tensor,
         tm = lambda v: v.view(M, B, T, H).permute(2, 0, 1, 3).contiguous()  # noqa: E731
         hs = (LinearScan.apply if grad else scan_loop)(tm(a), tm(b))
         out = hs.permute(1, 2, 0, 3).reshape(M, B * T, H) * C
-    return torch.baddbmm(P["b_o"], out, P["W_o"]).view(M, B, T, 3)
+    return torch.baddbmm(P["b_o"], out, P["W_o"]).view(M, B, T, P["W_o"].shape[-1])
 
 
 def residual_step(arch: str, P: dict[str, Tensor], h: Tensor, x: Tensor
                   ) -> tuple[Tensor, Tensor]:
-    """One online step: h (M, B, H), x (M, B, F) -> (h', r (M, B, 3)).
+    """One online step: h (M, B, H), x (M, B, F) -> (h', r (M, B, n)).
 
     Row-wise matmuls: a run's output does not depend on the other runs in the batch,
     bit for bit; it equals the (GEMM-based) sequence forward to float32 rounding.
@@ -199,14 +201,22 @@ def as_stacked_single(params: dict[str, Tensor]) -> dict[str, Tensor]:
     return {n: (t[None, None] if n in VECTORS else t[None]).contiguous() for n, t in params.items()}
 
 
+OTHER_WEIGHT = 0.1  # weight of a plant's further state components (velocities, rates)
+
+
 def loss_per_model(res: Tensor, anchor: Tensor, target: Tensor, heading_weight: float
                    ) -> Tensor:
-    """The study's loss per model: mean |p_est - p|^2 + w * mean(1 - cos(theta_est - theta)).
+    """The study's loss per model: mean |p_est - p|^2 + w * mean(1 - cos(theta_est - theta));
+    a plant with more state components (the quadrotor's velocities and rate) adds
+    OTHER_WEIGHT * mean |their error|^2.
 
-    res, anchor, target (M, B, T, 3) -> (M,).
+    res, anchor, target (M, B, T, n) -> (M,).
     """
     est = anchor + res
     d = est[..., :2] - target[..., :2]
     pos = (d * d).sum(-1).mean((1, 2))
     head = (1 - torch.cos(est[..., 2] - target[..., 2])).mean((1, 2))
-    return pos + heading_weight * head
+    if est.shape[-1] == 3:
+        return pos + heading_weight * head
+    o = est[..., 3:] - target[..., 3:]
+    return pos + heading_weight * head + OTHER_WEIGHT * (o * o).sum(-1).mean((1, 2))

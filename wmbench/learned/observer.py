@@ -20,6 +20,7 @@ from wmbench.learned.zoo import ArchSpec
 from wmbench.observers.analytic import EKF, DeadReckoning
 from wmbench.observers.protocol import ObserverContext, State
 from wmbench.sim.geometry import wrap
+from wmbench.vocabulary import PLANTS
 
 ANCHOR = "anchor."
 
@@ -43,11 +44,14 @@ def make_anchor(anchor: str):
 
 
 class ResidualObserver:
-    """A trained (or untrained) residual model as a batched, functional observer.
+    """A trained (or untrained) residual model as a batched, functional observer (on the
+    plant layout it was trained on: ``arch.plant``).
 
     ``arch``: an ArchSpec or its JSON dict; ``params``: the model's tensors (numpy
     arrays or torch tensors, as read by ``wmbench.learned.checkpoints.read_params``).
     """
+
+    plants = PLANTS  # each model runs on the plant layout of its training scenario
 
     def __init__(self, name: str, arch: ArchSpec | dict, params, dtype: str = "float32"):
         self.name = name
@@ -66,8 +70,14 @@ class ResidualObserver:
         self.params = {k: v.detach().to(tdt) for k, v in tensors.items()}
         self._P = as_stacked_single(self.params)
         self.anchor = make_anchor(self.arch.anchor)
+        from wmbench.sim.plants import layout
+
+        self._angles = np.flatnonzero(layout(self.arch.plant).angles)
 
     def init(self, pose0: np.ndarray, ctx: ObserverContext) -> State:
+        if ctx.plant.layout.id != self.arch.plant:
+            raise WmbenchError(f"observer {self.name}: a model of the {self.arch.plant} plant "
+                               f"cannot run on the {ctx.plant.layout.id} plant")
         a = self.anchor.init(pose0, ctx)
         state = {ANCHOR + k: v for k, v in a.items()}
         state["h"] = np.zeros((pose0.shape[0], self.arch.hidden), dtype=self._np)
@@ -78,12 +88,13 @@ class ResidualObserver:
         a, apose = self.anchor.step(a, u_odo, z, mask)
         p_diag = np.diagonal(a["P"], axis1=1, axis2=2) if self.arch.anchor == "ekf" else None
         x = features(u_odo, z, mask, apose, p_diag, self.features, a["dt"][:, None],
-                     self._np)
+                     self._np, self.arch.plant)
         with torch.no_grad(), one_thread():
             h, r = residual_step(self.arch.arch, self._P, torch.from_numpy(state["h"])[None],
                                  torch.from_numpy(x)[None])
         pose = apose + r[0].numpy().astype(np.float64)
-        pose[:, 2] = wrap(pose[:, 2])
+        for i in self._angles:  # the unicycle's: heading, index 2
+            pose[:, i] = wrap(pose[:, i])
         new = {ANCHOR + k: v for k, v in a.items()}
         new["h"] = h[0].numpy()
         return new, pose

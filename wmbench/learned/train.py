@@ -49,7 +49,7 @@ class Job:
 # ---------------------------------------------------------------------------- grouping
 def _group_key(j: Job) -> tuple:
     e = j.entry
-    return (e.arch.arch, e.arch.hidden, e.arch.landmarks, e.curriculum.n_train,
+    return (e.arch.arch, e.arch.hidden, e.arch.landmarks, e.arch.plant, e.curriculum.n_train,
             e.curriculum.n_val, e.data.steps, e.train.epochs, e.train.batch,
             e.train.heading_weight, e.train.dtype)
 
@@ -124,18 +124,26 @@ def make_groups(jobs: Sequence[Job], workers: int = 1, max_stack: int = 16) -> l
 
 
 # ---------------------------------------------------------------------------- training
+def _has_fix(plant: str) -> bool:
+    from wmbench.sim.plants import layout
+
+    return layout(plant).fix
+
+
 def _tensors(ds: Dataset, anchor: str, names: list[str], dtype: str = "float32"):
-    """Padded features (N, T, 4 K + 10) with unseen columns zeroed, anchor and target, in
-    ``dtype``."""
+    """Padded features (N, T, F_full) with unseen columns zeroed (the unicycle's F_full =
+    4 K + 10), anchor and target, in ``dtype``."""
     import torch
 
     from wmbench.learned.features import feature_index
 
     npd = np.dtype(dtype)
+    plant = ds.layout_id
     x = full_features(ds.u_odo, ds.z, ds.mask, ds.anchors[anchor],
-                      ds.p_diag if anchor == "ekf" else None, ds.dt, npd)
+                      ds.p_diag if anchor == "ekf" else None, ds.dt, npd, plant)
     keep = np.zeros(x.shape[-1], dtype=bool)
-    keep[feature_index(names, ds.z.shape[2])] = True
+    K = ds.z.shape[2] - int(_has_fix(plant))
+    keep[feature_index(names, K, plant)] = True
     x[..., ~keep] = 0.0
     return (torch.from_numpy(x), torch.from_numpy(ds.anchors[anchor].astype(npd)),
             torch.from_numpy(ds.target.astype(npd)))
@@ -177,7 +185,7 @@ def train_stack(jobs: Sequence[Job], data: dict[str, Dataset], on_epoch=None
     xv, av, yv = (torch.stack([v[i] for v in val_t]) for i in range(3))
     P = stack([init_params(j.entry.arch, len(nm), j.entry.seed, j.entry.train.init,
                            j.entry.train.dtype) for j, nm in
-               zip(jobs, names, strict=True)], names, K)
+               zip(jobs, names, strict=True)], names, K, e0.arch.plant)
     for p in P.values():
         p.requires_grad_(True)
     sel = None
@@ -250,7 +258,7 @@ def train_stack(jobs: Sequence[Job], data: dict[str, Dataset], on_epoch=None
     wall = time.perf_counter() - t0
     out = []
     for m, j in enumerate(jobs):
-        params = unstack(best, m, names[m], K)
+        params = unstack(best, m, names[m], K, e0.arch.plant)
         out.append({"key": j.key, "params": {n: t.numpy() for n, t in params.items()},
                     "history": history[m], "best_epoch": best_epoch[m],
                     "best_val": float(best_val[m]), "init_val": float(init_val[m]),
@@ -265,6 +273,9 @@ def training_tables(job: Job, res: dict[str, Any]) -> tuple[dict[str, pa.Table],
 
     params = {n: np.asarray(v, dtype=np.dtype(job.entry.train.dtype))
               for n, v in res["params"].items()}
+    sc = job.entry.scenario
+    kind = "unicycle" if sc is None else sc.plant.kind
+    plant = {} if kind == "unicycle" else {"plant": [kind] * len(res["history"])}
     hist = pa.table({
         "model": [job.name] * len(res["history"]),
         "epoch": pa.array([h["epoch"] for h in res["history"]], pa.int64()),
@@ -272,10 +283,14 @@ def training_tables(job: Job, res: dict[str, Any]) -> tuple[dict[str, pa.Table],
         "val_loss": pa.array([h["val_loss"] for h in res["history"]], pa.float64()),
         "best": pa.array([h["best"] for h in res["history"]], pa.bool_()),
         "wall_s": pa.array([h["wall_s"] for h in res["history"]], pa.float64()),
+        **plant,
     })
     extra = {"model": job.name, "best_epoch": res["best_epoch"],
              "best_val_loss": res["best_val"], "init_val_loss": res["init_val"],
              "feature_width": len(job.entry.arch.feature_names()),
              "n_params": int(sum(v.size for v in params.values())),
              "trained_with": res["stack"], "weights_sha256": weights_sha256(params)}
-    return {"train_history": hist, "checkpoint": params_table(params)}, extra
+    ckpt = params_table(params)
+    if kind != "unicycle":
+        ckpt = ckpt.append_column("plant", pa.array([kind] * ckpt.num_rows, pa.string()))
+    return {"train_history": hist, "checkpoint": ckpt}, extra

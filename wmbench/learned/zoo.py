@@ -49,14 +49,25 @@ class ArchSpec:
     mask_features: bool = True  # False = drop the per-landmark mask and any-landmark flag
     readout_std: float = 1e-3
     landmarks: int = 8  # K of the map the model was built for (feature width 4 K + 10)
+    plant: str = "unicycle"  # the plant layout it reads and estimates (wmbench.sim.plants)
 
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        if self.plant == "unicycle":  # a unicycle model's JSON (in its keys) as it was
+            del out["plant"]
+        return out
 
     def feature_names(self) -> list[str]:
         from wmbench.learned.features import feature_names
 
-        return feature_names(self.anchor, self.mask_features, self.landmarks)
+        return feature_names(self.anchor, self.mask_features, self.landmarks, self.plant)
+
+    @property
+    def n_out(self) -> int:
+        """The readout's width: the plant's state components."""
+        from wmbench.sim.plants import layout
+
+        return layout(self.plant).n_state
 
 
 @dataclass(frozen=True)
@@ -184,6 +195,12 @@ class Zoo:
         base, cur_name, name_seed, scn = parsed
         context = scenario if scenario is not None else load_scenario()
         trained_in = load_scenario(scn) if scn is not None else context
+        if trained_in.layout.id != context.layout.id:
+            raise WmbenchError(f"model {name!r} was trained in scenario {trained_in.name!r} "
+                               f"on the {trained_in.layout.id} plant; scenario "
+                               f"{context.name!r} has the {context.layout.id} plant: a "
+                               "learned model reads and estimates its plant's layout, so it "
+                               "runs only on that plant")
         if trained_in.K != context.K:
             raise WmbenchError(f"model {name!r} was trained in scenario {trained_in.name!r} "
                                f"with {trained_in.K} landmarks; scenario {context.name!r} has "
@@ -201,7 +218,7 @@ class Zoo:
         if not 0 <= s < 2**31:
             raise WmbenchError(f"seed must be in 0..2^31-1, got {s}")
         arch, desc = self.bases[base]
-        arch = dataclasses.replace(arch, landmarks=trained_in.K)
+        arch = dataclasses.replace(arch, landmarks=trained_in.K, plant=trained_in.layout.id)
         canon = base + (f"+{cur.suffix}" if cur.name != self.default_curriculum.name else "") \
             + (f"@{s}" if s else "") \
             + (f"~{trained_in.name}" if trained_in.name != context.name else "")

@@ -1,26 +1,46 @@
-"""Dead reckoning and the EKF (docs/study.md: Observers), batched and functional."""
+"""Dead reckoning and the EKF (docs/study.md: Observers), batched and functional.
+
+``dr`` and ``ekf`` run on every plant: on the unicycle they are the code below; on
+another plant (``ctx.plant``) ``init`` picks that plant's own (wmbench.observers.bicycle,
+wmbench.observers.quadrotor2d), and ``step`` runs it. The plant's ``version`` (in every
+key of its scenario) covers those.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from wmbench.observers.protocol import ObserverContext, State
-from wmbench.sim.geometry import unicycle_step, wrap
+from wmbench.observers.rangebearing import range_bearing_update
+from wmbench.sim.geometry import unicycle_step
+from wmbench.vocabulary import PLANTS
 
 P0 = np.diag([0.05, 0.05, 0.02])
 
 
+def plant_observer(kind: str, which: str):
+    """The DR (``which="dr"``) or EKF of a plant other than the unicycle (None for it)."""
+    return None
+
+
 class DeadReckoning:
-    """Integrate odometry with the unicycle step; ignores measurements."""
+    """Integrate odometry with the unicycle step (another plant's proprioception with
+    its own step); ignores measurements."""
 
     name = "dr"
     version = 1  # bump when the numbers could change
     reads_measurements = False  # a closed loop need not sense for it
+    plants = PLANTS
 
     def init(self, pose0: np.ndarray, ctx: ObserverContext) -> State:
+        self._impl = plant_observer(ctx.plant.kind, "dr")
+        if self._impl is not None:
+            return self._impl.init(pose0, ctx)
         return {"pose": np.array(pose0, dtype=float), "dt": np.full(pose0.shape[0], ctx.dt)}
 
     def step(self, state, u_odo, z, mask):
+        if getattr(self, "_impl", None) is not None:
+            return self._impl.step(state, u_odo, z, mask)
         pose = unicycle_step(state["pose"], u_odo[:, 0], u_odo[:, 1], state["dt"])
         return {**state, "pose": pose}, pose
 
@@ -35,8 +55,12 @@ class EKF:
 
     name = "ekf"
     version = 2  # bump when the numbers could change (2: closed-form, all-runs update)
+    plants = PLANTS
 
     def init(self, pose0: np.ndarray, ctx: ObserverContext) -> State:
+        self._impl = plant_observer(ctx.plant.kind, "ekf")
+        if self._impl is not None:
+            return self._impl.init(pose0, ctx)
         b = pose0.shape[0]
         qv, qw = (ctx.sig_v * ctx.dt) ** 2, (ctx.sig_w * ctx.dt) ** 2 + 1e-6
         return {
@@ -68,71 +92,10 @@ class EKF:
         Pn[:, 2, 2] = p22 + Q[:, 2]
         return {**state, "pose": new_pose, "P": Pn}
 
-    @staticmethod
-    def update(state: State, z: np.ndarray, mask: np.ndarray) -> State:
-        """One sequential range-bearing update per observed landmark, in landmark order.
-
-        Closed-form 2 x 2 innovation inverse; only the runs that observe a landmark are
-        updated with it. Runs are sorted by how many landmarks they observe (most first)
-        and pass j updates every run with at least j + 1 observations by its j-th
-        observed landmark: the runs of pass j are a prefix of that order, and the
-        observations (landmark, measurement) are laid out pass by pass once per step, so
-        each pass works on views. Every run sees exactly its own landmarks in its own order.
-        Inside, the batch axis is last (pose X (3, B'), covariance M (3, 3, B')), so
-        P H^T, the gain and the covariance update are one operation per quantity; each
-        entry keeps its operation order, so the numbers do not depend on the batch.
-        """
-        count = np.count_nonzero(mask, axis=1)
-        n_max = int(count.max(initial=0))
-        if not n_max:
-            return {**state, "pose": state["pose"].copy(), "P": state["P"].copy()}
-        order = np.argsort(-count, kind="stable")  # runs, most observations first
-        n_pass = np.bincount(count, minlength=n_max + 1)[::-1].cumsum()[::-1]
-        # every observation (run, landmark) in run-major, landmark order; then laid out
-        # pass by pass: pass j holds the j-th observation of the runs order[:n_pass[j+1]]
-        obs = np.flatnonzero(mask)
-        first = (np.cumsum(count) - count)[order]
-        start = np.concatenate([[0], np.cumsum(n_pass[1:])])  # where pass j begins
-        j_of = np.repeat(np.arange(n_max), n_pass[1:])  # the pass of each laid-out entry
-        pick = obs[first[np.arange(len(j_of)) - start[j_of]] + j_of]
-        L = np.empty((4, len(pick)))  # landmark x, y; range, bearing
-        L[:2] = state["landmarks"].reshape(-1, 2)[pick].T
-        L[2:] = z.reshape(-1, 2)[pick].T
-        R = state["R"][order].T.copy()  # (2, B): sig_r^2, sig_b^2
-        X = state["pose"][order].T.copy()  # (3, B): x, y, theta
-        M = state["P"][order].transpose(1, 2, 0).copy()  # (3, 3, B), exactly symmetric
-        lx, ly, zr, zb = L
-        for j in range(n_max):
-            n = int(n_pass[j + 1])  # runs with more than j observations
-            x = X[:, :n]
-            P = M[:, :, :n]
-            sl = slice(start[j], start[j] + n)
-            dx, dy = lx[sl] - x[0], ly[sl] - x[1]
-            q = np.maximum(dx * dx + dy * dy, 1e-12)
-            r = np.sqrt(q)
-            ndx = -dx
-            h00, h01 = ndx / r, -dy / r  # range row of H (0 on theta)
-            h10, h11 = dy / q, ndx / q  # bearing row of H (-1 on theta)
-            C = P[0] * h00 + P[1] * h01  # (3, n) P H^T, first column (P[a] is row a)
-            D = P[0] * h10 + P[1] * h11 - P[2]  # second column
-            s00 = h00 * C[0] + h01 * C[1] + R[0, :n]
-            s01 = h00 * D[0] + h01 * D[1]
-            s11 = h10 * D[0] + h11 * D[1] - D[2] + R[1, :n]
-            det = s00 * s11 - s01 * s01
-            i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-            K0, K1 = C * i00 + D * i01, C * i01 + D * i11  # (3, n) gain columns
-            e0 = zr[sl] - r
-            e1 = wrap(zb[sl] - (np.arctan2(dy, dx) - x[2]))
-            x += K0 * e0 + K1 * e1
-            x[2] = wrap(x[2])
-            # P - K (P H^T)^T: entry (a, b) is p_ab - (k_a0 c_b + k_a1 d_b); the lower
-            # triangle is then copied from the upper one (P stays exactly symmetric)
-            P -= K0[:, None] * C[None] + K1[:, None] * D[None]
-            P[1, 0], P[2, 0], P[2, 1] = P[0, 1], P[0, 2], P[1, 2]
-        pose, Pn = np.empty_like(state["pose"]), np.empty_like(state["P"])
-        pose[order], Pn[order] = X.T, M.transpose(2, 0, 1)
-        return {**state, "pose": pose, "P": Pn}
+    update = staticmethod(range_bearing_update)
 
     def step(self, state, u_odo, z, mask):
+        if getattr(self, "_impl", None) is not None:
+            return self._impl.step(state, u_odo, z, mask)
         state = self.update(self.predict(state, u_odo), z, mask)
         return state, state["pose"]

@@ -4,8 +4,9 @@
 
 * the first ``init`` and the first ``step`` are checked in full: the state is a
   non-empty dict of arrays whose leading axis is the batch, the pose is a finite
-  (B, 3) array of floats;
-* every later ``step`` output is checked for shape and finiteness (cheap: B x 3);
+  (B, n) array of floats (n: the plant's state, the shape of the start state ``init``
+  was given; the unicycle's 3);
+* every later ``step`` output is checked for shape and finiteness (cheap: B x n);
 * an exception (or ``SystemExit``) raised inside the observer becomes one
   WmbenchError naming the observer, the call and what went wrong.
 
@@ -44,13 +45,13 @@ def _check_state(name: str, call: str, state, B: int) -> None:
                                  f"(leading dimension {B})")
 
 
-def _check_pose(name: str, pose, B: int, step: int) -> np.ndarray:
+def _check_pose(name: str, pose, B: int, step: int, n: int = 3) -> np.ndarray:
     if not isinstance(pose, np.ndarray):
         raise ObserverDefect(f"observer {name!r}: step {step} returned a pose of type "
-                             f"{type(pose).__name__}; expected a float array of shape ({B}, 3)")
-    if pose.shape != (B, 3):
+                             f"{type(pose).__name__}; expected a float array of shape ({B}, {n})")
+    if pose.shape != (B, n):
         raise ObserverDefect(f"observer {name!r}: step {step} returned a pose of shape "
-                             f"{pose.shape}; expected ({B}, 3)")
+                             f"{pose.shape}; expected ({B}, {n})")
     if not np.issubdtype(pose.dtype, np.floating):
         raise ObserverDefect(f"observer {name!r}: step {step} returned a pose of dtype "
                              f"{pose.dtype}; expected floats")
@@ -69,6 +70,7 @@ class GuardedObserver:
         self.name = name
         self.reads_measurements = bool(getattr(obs, "reads_measurements", True))
         self._steps = 0
+        self._n = 3  # the state width, from the start state init is given
 
     def init(self, pose0, ctx):
         try:
@@ -78,6 +80,7 @@ class GuardedObserver:
         except (Exception, SystemExit) as e:
             raise ObserverDefect(f"observer {self.name!r}: init raised {_why(e)}") from None
         _check_state(self.name, "init", state, pose0.shape[0])
+        self._n = pose0.shape[1]
         return state
 
     def step(self, state, u_odo, z, mask):
@@ -95,7 +98,7 @@ class GuardedObserver:
         new, pose = out
         if self._steps == 0:
             _check_state(self.name, "step", new, B)
-        _check_pose(self.name, pose, B, self._steps)
+        _check_pose(self.name, pose, B, self._steps, self._n)
         self._steps += 1
         return new, pose
 

@@ -319,6 +319,7 @@ def resolve(spec: str | list[str], scenario: Scenario | None = None) -> list[Obs
     for item in items:
         for name in _expand(item, 0, gs):
             found = resolve_one(name, scenario)
+            check_supports(found, scenario)
             out.setdefault(found.name, found)
     return list(out.values())
 
@@ -379,6 +380,26 @@ def _class_spec(name: str, entry: str, kwargs: dict[str, Any]) -> ObserverSpec:
     doc = (inspect.getdoc(obj) or "").strip().splitlines()
     return ObserverSpec(name=name, entry=entry, kwargs=kwargs, version=code_version(obj),
                         description=doc[0] if doc else "")
+
+
+def supported_plants(spec: ObserverSpec) -> tuple[str, ...]:
+    """The plant kinds an observer supports: its class's ``plants`` attribute (without
+    one: the unicycle only, the plant every observer was written for)."""
+    obj = load_entry(spec.entry)
+    plants = getattr(obj, "plants", ("unicycle",))
+    if isinstance(plants, str):
+        plants = (plants,)
+    return tuple(str(p) for p in plants)
+
+
+def check_supports(spec: ObserverSpec, scenario: Scenario | None) -> None:
+    """WmbenchError unless the observer supports the scenario's plant."""
+    kind = "unicycle" if scenario is None else scenario.plant.kind
+    plants = supported_plants(spec)
+    if kind not in plants:
+        where = "" if scenario is None else f" of scenario {scenario.name!r}"
+        raise WmbenchError(f"observer {spec.name!r} does not support the {kind} plant{where} "
+                           f"(it supports: {', '.join(plants)})")
 
 
 def builtin(name: str, entry: str, description: str) -> ObserverSpec:

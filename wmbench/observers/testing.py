@@ -4,7 +4,8 @@
 named checks, each with an actionable message (Gymnasium's env checker habit):
 
 * ``state``: ``init`` returns a non-empty dict of arrays, batch axis first;
-* ``shapes``: ``step`` returns (state, pose) with pose (B, 3) floats;
+* ``shapes``: ``step`` returns (state, pose) with pose (B, n) floats (n: the plant's
+  state, the unicycle's 3);
 * ``finite``: every pose is finite and its heading wrapped to (-pi, pi];
 * ``no_mutation``: ``step`` leaves its input state untouched;
 * ``deterministic``: the same inputs give the same outputs;
@@ -54,11 +55,11 @@ def _log(n_runs: int = 4, n_steps: int = 40, scenario: Scenario | None = None
     from wmbench.scenario import load_scenario
 
     sc = scenario or load_scenario()
-    conds = load_conditions().resolve("nominal,compound")
+    conds = load_conditions(axes=sc.axes).resolve("nominal,compound")
     cs = [conds[i % len(conds)] for i in range(n_runs)]
     world = draw_world(cs, list(range(n_runs)), "conformance", n_steps, True, sc)
-    log, _ = run_episodes(world, sc, "pure_pursuit", "paper")
-    return log, ObserverContext.from_params(world.params, sc.landmark_xy, sc.dt)
+    log, _ = run_episodes(world, sc, sc.plant.default_controller, "paper")
+    return log, ObserverContext.from_params(world.params, sc.landmark_xy, sc.dt, sc.plant)
 
 
 def _run(obs: Observer, state, log, idx, k0, k1):
@@ -104,8 +105,10 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
         if not (isinstance(out, tuple) and len(out) == 2):
             return "step must return a tuple (state, pose)"
         _, pose = out
-        if not isinstance(pose, np.ndarray) or pose.shape != (B, 3):
-            return f"pose must be a ({B}, 3) float array, got {getattr(pose, 'shape', pose)}"
+        n = log.states.shape[2]
+        if not isinstance(pose, np.ndarray) or pose.shape != (B, n):
+            return (f"pose must be a ({B}, {n}) float array (the plant's state), got "
+                    f"{getattr(pose, 'shape', pose)}")
         if not np.issubdtype(pose.dtype, np.floating):
             return f"pose must be floats, got dtype {pose.dtype}"
         return None
@@ -115,7 +118,8 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
         est.append(e)
         if not np.isfinite(e).all():
             return "non-finite pose estimate (NaN or inf)"
-        if not (np.abs(e[..., 2]) <= np.pi + 1e-12).all():
+        angles = np.flatnonzero(ctx.plant.layout.angles)
+        if not (np.abs(e[..., angles]) <= np.pi + 1e-12).all():
             return "heading not wrapped to (-pi, pi] (use wmbench.sim.geometry.wrap)"
         return None
 

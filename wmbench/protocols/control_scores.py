@@ -20,10 +20,10 @@ runs at once. Formulas: docs/statistics.md, "Control-oriented offline scores".
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from wmbench.sim.geometry import clip_controls
 from wmbench.sim.reference import Path
 
 # Brute-force nearest-sample search: at most this many (point, sample) pairs at once.
@@ -62,16 +62,22 @@ def nearest_samples(path: Path, pose: np.ndarray) -> np.ndarray:
     return out
 
 
-def path_frame_errors(path: Path, est: np.ndarray, target: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def path_frame_errors(path: Path, est: np.ndarray, target: np.ndarray,
+                      time_indexed: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Lateral and along-track error (B, T) m of est against target in the path frame.
 
-    With j the nearest sample of the true position (``nearest_samples``), tangent
-    t = (cos h_j, sin h_j) and normal n = (-sin h_j, cos h_j): along = (e - s) . t,
-    lateral = (e - s) . n (positive: the estimate is left of the true position). The two
-    components are orthogonal: lateral^2 + along^2 is the squared position error.
+    With j the nearest sample of the true position (``nearest_samples``; ``time_indexed``:
+    the step's own reference sample, for a plant whose task is a time-parameterized
+    reference, the quadrotor), tangent t = (cos h_j, sin h_j) and normal n = (-sin h_j,
+    cos h_j): along = (e - s) . t, lateral = (e - s) . n (positive: the estimate is left
+    of the true position). The two components are orthogonal: lateral^2 + along^2 is the
+    squared position error.
     """
-    j = nearest_samples(path, target)
+    if time_indexed:
+        T = target.shape[1]
+        j = np.broadcast_to(np.minimum(np.arange(T), path.n - 1), target.shape[:2])
+    else:
+        j = nearest_samples(path, target)
     h = np.take_along_axis(path.heading, j, axis=1)
     dx, dy = est[..., 0] - target[..., 0], est[..., 1] - target[..., 1]
     c, s = np.cos(h), np.sin(h)
@@ -94,38 +100,76 @@ class Counterfactual:
 
 def counterfactual_commands(make_controller, est: np.ndarray, target: np.ndarray,
                             v_limits: tuple[float, float],
-                            omega_limits: tuple[float, float]) -> Counterfactual:
+                            omega_limits: tuple[float, float], plant: Any = None
+                            ) -> Counterfactual:
     """Apply a controller to the estimate sequence and to the true one (nothing fed back).
 
     ``make_controller(rows)`` returns the episode's controller for the runs ``rows``
     (an index array into the B runs): the two sequences run as one batch of 2B rows
     (rows b and B + b are run b), each with its own controller state, so pure pursuit's
     progress index follows the poses it is shown. Step k acts with step index k on
-    est[:, k] and target[:, k].
+    est[:, k] and target[:, k]; commands are clipped by the plant (``plant``, default a
+    unicycle with these limits; a rate limit counts from each sequence's own previous
+    command).
     """
+    from wmbench.sim.plants.unicycle import Unicycle
+
+    plant = plant if plant is not None else Unicycle(v_limits, omega_limits)
     B, T = est.shape[:2]
     rows = np.tile(np.arange(B), 2)
     ctrl = make_controller(rows)
     poses = np.concatenate([est, target], axis=0)
     state = ctrl.init(2 * B)
-    u = np.empty((2 * B, T, 2))
+    n_u = plant.layout.n_control
+    u = np.empty((2 * B, T, n_u))
     goal = np.empty((2 * B, T, 2))
+    prev = plant.initial_command(2 * B)
     for k in range(T):
         state, uk = ctrl.act(state, poses[:, k], k)
-        u[:, k] = clip_controls(uk, v_limits, omega_limits)
+        u[:, k] = prev = plant.clip(uk, prev)
         goal[:, k] = ctrl.target_point(state, k)
     return Counterfactual(u[:B], u[B:], goal[:B], goal[B:])
 
 
-def lateral_gains(controller: str, speed: float, params: dict) -> tuple[float, float]:
+def command_channels(plant: Any, u: np.ndarray) -> np.ndarray:
+    """(..., 2): a plant's commands as (speed-like, turn-like) channels. The unicycle's:
+    (v m/s, omega rad/s) themselves; the car's: (v, its yaw rate v tan(delta) / L rad/s);
+    the quadrotor's: (collective acceleration (t1 + t2) / m m/s^2, angular acceleration
+    arm (t2 - t1) / inertia rad/s^2)."""
+    if plant is None or plant.kind == "unicycle":
+        return u
+    if plant.kind == "bicycle":
+        return np.stack([u[..., 0], plant.yaw_rate(u)], axis=-1)
+    return np.stack([(u[..., 0] + u[..., 1]) / plant.mass,
+                     plant.arm * (u[..., 1] - u[..., 0]) / plant.inertia], axis=-1)
+
+
+def channel_spans(plant: Any, v_limits, omega_limits) -> tuple[float, float]:
+    """The ranges of the two command channels (``command_channels``) a command deviation
+    is measured against (``cmd_dev``)."""
+    if plant is not None and plant.kind == "quadrotor2d":
+        return 2 * plant.t_max / plant.mass, omega_limits[1] - omega_limits[0]
+    return v_limits[1] - v_limits[0], omega_limits[1] - omega_limits[0]
+
+
+def lateral_gains(controller: str, speed: float, params: dict, plant: Any = None
+                  ) -> tuple[float, float]:
     """(a_y, a_psi): the controller's first-order yaw-rate response omega = -(a_y y +
     a_psi psi) to a lateral offset y (m, left of the path) and heading error psi (rad),
     on a straight path at ``speed`` m/s, with the family's parameters ``params``.
 
-    pure pursuit (both): 2v/Ld^2, 2v/Ld; Kanayama: v Ky, v Kth; Stanley:
-    (v/Lw) k/(ks + v), v/Lw.
+    pure pursuit (both, the car's too): 2v/Ld^2, 2v/Ld; Kanayama: v Ky, v Kth; Stanley:
+    (v/Lw) k/(ks + v), v/Lw; the car's Stanley (front-axle cross-track y + L psi,
+    omega = v delta / L): (v/L) k/(ks + v), v/L + v k/(ks + v). The quadrotor's cascade:
+    its vertical position loop, a_y = kp, a_psi = kd (``tracking_loop`` at speed 1: the
+    position error integrates the velocity error, which integrates the acceleration).
     """
     v = float(speed)
+    if plant is not None and plant.kind == "quadrotor2d":
+        return float(params["kp"]), float(params["kd"])
+    if plant is not None and plant.kind == "bicycle" and controller == "stanley":
+        L, k, ks = plant.wheelbase, float(params["gain"]), float(params["softening"])
+        return v / L * k / (ks + v), v / L + v * k / (ks + v)
     if controller in ("pure_pursuit", "pure_pursuit_time"):
         ld = float(params["lookahead"])
         return 2 * v / ld**2, 2 * v / ld
@@ -221,17 +265,23 @@ def replay_control_scores(path: Path, make_controller, est: np.ndarray, target: 
     controller for those runs; scenario: limits, dt, speed and the controller's
     parameters; timing: the episode's (``paper`` delays the tracking loop one step).
     """
-    lat, along = path_frame_errors(path, est, target)
+    plant = getattr(scenario, "plant", None)
+    quad = plant is not None and not plant.path_tracking
+    lat, along = path_frame_errors(path, est, target, time_indexed=quad)
     cf = counterfactual_commands(make_controller, est, target, scenario.v_limits,
-                                 scenario.omega_limits)
-    du = cf.u_est - cf.u_true
+                                 scenario.omega_limits, plant)
+    if plant is None or plant.kind == "unicycle":
+        du = cf.u_est - cf.u_true
+    else:
+        du = command_channels(plant, cf.u_est) - command_channels(plant, cf.u_true)
     goal = np.hypot(*(cf.goal_est - cf.goal_true).transpose(2, 0, 1))
-    v_span = scenario.v_limits[1] - scenario.v_limits[0]
-    w_span = scenario.omega_limits[1] - scenario.omega_limits[0]
+    v_span, w_span = channel_spans(plant, scenario.v_limits, scenario.omega_limits)
     a_y, a_psi = lateral_gains(controller, scenario.speed,
-                               scenario.controller_kwargs(controller))
-    num, den = tracking_loop(a_y, a_psi, scenario.speed, scenario.dt, timing == "paper")
-    ct = predicted_cross_track(du[..., 1], num, den)
+                               scenario.controller_kwargs(controller), plant)
+    # the quadrotor's predicted error: the collective channel through its vertical loop
+    speed, drive = (1.0, du[..., 0]) if quad else (scenario.speed, du[..., 1])
+    num, den = tracking_loop(a_y, a_psi, speed, scenario.dt, timing == "paper")
+    ct = predicted_cross_track(drive, num, den)
     return ReplayControlScores(
         lat_rmse_m=_rms(lat), along_rmse_m=_rms(along), goal_rmse_m=_rms(goal),
         cmd_v_rmse_m_s=_rms(du[..., 0]), cmd_omega_rmse_rad_s=_rms(du[..., 1]),

@@ -1,4 +1,9 @@
-"""The batched episode loop shared by the expert (simulate) and closed-loop tracking.
+"""The one step loop: the expert (simulate, training data) and closed-loop tracking.
+
+It drives any plant (``scenario.plant``, wmbench.sim.plants): the controller acts on
+what it may see, the plant clips the command, steps, reports its proprioception and
+senses; the rollouts (``wmbench.protocols.rollout``) and the error-shape shadow plant
+(``wmbench.protocols.errorshape``) call the same plant methods.
 
 Timing conventions (docs/study.md: World):
 
@@ -18,11 +23,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from wmbench.observers.protocol import Observer, ObserverContext, State
-from wmbench.sim.controllers import make_controller
-from wmbench.sim.geometry import clip_controls, unicycle_step
 from wmbench.sim.noise import World
-from wmbench.sim.reference import Path, start_pose
-from wmbench.sim.sensing import odometry, sense
+from wmbench.sim.reference import Path
 from wmbench.vocabulary import TIMINGS
 
 if TYPE_CHECKING:
@@ -46,19 +48,22 @@ class _RunMajor:
 
 
 class Log:
-    """Per-step record of a batch of episodes. B runs, T steps, K landmarks.
+    """Per-step record of a batch of episodes. B runs, T steps, n state components, u
+    command components, p proprioceptive components, C exteroceptive channels (the
+    plant's layout; the unicycle's n = 3, u = p = 2, C = K landmarks).
 
     Recorded time-major (each step writes one block); every field reads run-major, a copy
     made when first read, so a closed loop never pays for the sensing record it ignores.
     """
 
-    states = _RunMajor()  # (B, T+1, 3) s_0 .. s_T
-    target = _RunMajor()  # (B, T, 3) the true state step k's estimate is scored against
-    u_cmd = _RunMajor()  # (B, T, 2) clipped command applied to the plant
-    u_odo = _RunMajor()  # (B, T, 2) odometry handed to the observer
-    z = _RunMajor()  # (B, T, K, 2) range m, bearing rad (zeros where unobserved)
-    mask = _RunMajor()  # (B, T, K) bool; z and mask are None unless record_sensing
-    est = _RunMajor()  # (B, T, 3) observer output e_k (closed loop), else None
+    states = _RunMajor()  # (B, T+1, n) s_0 .. s_T
+    target = _RunMajor()  # (B, T, n) the true state step k's estimate is scored against
+    u_cmd = _RunMajor()  # (B, T, u) clipped command applied to the plant
+    u_odo = _RunMajor()  # (B, T, p) proprioception handed to the observer
+    z = _RunMajor()  # (B, T, C, 2) range m, bearing rad, ... (zeros where unobserved)
+    mask = _RunMajor()  # (B, T, C) bool; z and mask are None unless record_sensing
+    est = _RunMajor()  # (B, T, n) observer output e_k (closed loop), else None
+    dead = _RunMajor()  # (B, T) bool: the plant had crashed before step k (None: cannot)
 
     def __init__(self, steps: dict[str, np.ndarray | None], outage: np.ndarray):
         self._steps = steps  # field -> (T, B, ...)
@@ -71,8 +76,8 @@ def run_episodes(world: World, scenario: Scenario, controller: str, timing: str,
                  record_sensing: bool = True) -> tuple[Log, Path]:
     """Run B episodes (expert if ``observers`` is None, else closed loop per observer).
 
-    ``scenario`` (wmbench.scenario.Scenario) gives the path, the controller's parameters,
-    dt, the actuator limits, the landmark map and the outage convention. With observers,
+    ``scenario`` (wmbench.scenario.Scenario) gives the plant, the path, the controller's
+    parameters, dt, the landmark map and the outage convention. With observers,
     the world is tiled: run ``j * B + b`` is observer j on world run b, so every observer
     sees the same noise (common random numbers).
 
@@ -83,37 +88,42 @@ def run_episodes(world: World, scenario: Scenario, controller: str, timing: str,
     """
     if timing not in TIMINGS:
         raise ValueError(f"unknown timing {timing!r}")
+    plant = scenario.plant
     n_obs = 1 if observers is None else len(observers)
     B0, T = world.batch, world.n_steps
     rows = np.tile(np.arange(B0), n_obs)  # the world run of each run
     params = {k: v[rows] for k, v in world.params.items()}
     active = world.active[rows]
     outage = world.outage(scenario.outage)[rows]
+    extra = {k: v[rows] for k, v in world.extra.items()}
     path = scenario.make_path(T, overrides={k: v[rows] for k, v in world.path.items()})
-    ctrl = make_controller(controller, path, world.v_cmd[rows], T,
-                           **scenario.controller_kwargs(controller))
+    ctrl = scenario.make_controller(controller, path, world.v_cmd[rows], T)
     B = len(rows)
-    s = start_pose(path)
+    s = plant.start_state(path)
     cstate = ctrl.init(B)
     landmarks, dt = scenario.landmark_xy, scenario.dt
-    v_lim, w_lim = scenario.v_limits, scenario.omega_limits
-    ctx = ObserverContext.from_params(params, landmarks, dt)
+    ctx = ObserverContext.from_params(params, landmarks, dt, plant)
     slices = [slice(j * B0, (j + 1) * B0) for j in range(n_obs)]
     obs_states: list[State] = []
     if observers is not None:
         obs_states = [o.init(s[sl], _ctx_slice(ctx, sl)) for o, sl in zip(observers, slices, strict=True)]
     est_prev = s.copy()  # at step 0 the controller sees the start pose
 
-    K = world.meas_noise.shape[2]
-    states = np.empty((T + 1, B, 3))
+    layout = plant.layout
+    n_x, n_u, n_p = layout.n_state, layout.n_control, layout.n_proprio
+    C = world.meas_noise.shape[2]
+    states = np.empty((T + 1, B, n_x))
     states[0] = s
-    target = np.empty((T, B, 3))
-    u_cmd = np.empty((T, B, 2))
-    u_odo = np.empty((T, B, 2))
+    target = np.empty((T, B, n_x))
+    u_cmd = np.empty((T, B, n_u))
+    u_odo = np.empty((T, B, n_p))
     record = record_sensing or observers is None
-    z_log = np.empty((T, B, K, 2)) if record else None
-    m_log = np.empty((T, B, K), dtype=bool) if record else None
-    est = np.empty((T, B, 3)) if observers is not None else None
+    z_log = np.empty((T, B, C, 2)) if record else None
+    m_log = np.empty((T, B, C), dtype=bool) if record else None
+    est = np.empty((T, B, n_x)) if observers is not None else None
+    dead = np.zeros(B, dtype=bool) if plant.can_crash else None
+    dead_log = np.empty((T, B), dtype=bool) if dead is not None else None
+    u_prev = plant.initial_command(B)
     reads = [True] * n_obs if record or observers is None else \
         [bool(getattr(o, "reads_measurements", True)) for o in observers]
     sel = None if all(reads) else np.concatenate(
@@ -122,27 +132,35 @@ def run_episodes(world: World, scenario: Scenario, controller: str, timing: str,
     if sel is not None:  # the sensed runs' rows, and where each sensing observer's lie
         s_params = {k: v[sel] for k, v in params.items()}
         s_active, s_outage, s_rows = active[sel], outage[sel], rows[sel]
+        s_extra = {k: v[sel] for k, v in extra.items()}
         at, n_at = {}, 0
         for j, r in enumerate(reads):
             if r:
                 at[j] = slice(n_at, n_at + B0)
                 n_at += B0
-        z_none, m_none = np.zeros((B0, K, 2)), np.zeros((B0, K), dtype=bool)
+        z_none, m_none = np.zeros((B0, C, 2)), np.zeros((B0, C), dtype=bool)
 
     for k in range(T):
         pose_seen = s if observers is None else est_prev
         cstate, u = ctrl.act(cstate, pose_seen, k)
-        u = clip_controls(u, v_lim, w_lim)
-        uo = odometry(u, params, world.odo_noise[:, k][rows])
-        s_next = unicycle_step(s, u[:, 0], u[:, 1], dt)
+        u = plant.clip(u, u_prev)
+        uo = plant.proprioception(s, u, dt, params, world.odo_noise[:, k][rows], dead)
+        s_next = plant.step(s, u, dt)
+        if dead is not None and dead_log is not None:  # a crashed plant stays where it is
+            dead_log[k] = dead
+            if dead.any():
+                s_next[dead] = s[dead]
+            dead = dead | plant.crashed(s_next)
         s_meas = s if timing == "paper" else s_next
         if sel is None:
-            z, m = sense(s_meas, params, active, outage[:, k],
-                         world.meas_noise[:, k][rows], landmarks)
+            z, m = plant.sense(s_meas, params, active, outage[:, k],
+                               world.meas_noise[:, k][rows], landmarks,
+                               {n: v[:, k] for n, v in extra.items()}, k)
             zs = [(z[sl], m[sl]) for sl in slices]
         else:
-            z, m = sense(s_meas[sel], s_params, s_active, s_outage[:, k],
-                         world.meas_noise[:, k][s_rows], landmarks)
+            z, m = plant.sense(s_meas[sel], s_params, s_active, s_outage[:, k],
+                               world.meas_noise[:, k][s_rows], landmarks,
+                               {n: v[:, k] for n, v in s_extra.items()}, k)
             zs = [(z[at[j]], m[at[j]]) if j in at else (z_none, m_none)
                   for j in range(n_obs)]
         if observers is not None and est is not None:  # est: one row per observer run
@@ -155,11 +173,11 @@ def run_episodes(world: World, scenario: Scenario, controller: str, timing: str,
         u_cmd[k], u_odo[k] = u, uo
         if z_log is not None and m_log is not None:  # record
             z_log[k], m_log[k] = z, m
-        s = s_next
+        s, u_prev = s_next, u
         if progress is not None:
             progress(k)
     return Log({"states": states, "target": target, "u_cmd": u_cmd, "u_odo": u_odo,
-                "z": z_log, "mask": m_log, "est": est}, outage), path
+                "z": z_log, "mask": m_log, "est": est, "dead": dead_log}, outage), path
 
 
 def _ctx_slice(ctx: ObserverContext, sl: slice) -> ObserverContext:

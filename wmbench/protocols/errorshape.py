@@ -13,10 +13,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from wmbench.errors import WmbenchError
 from wmbench.protocols.metrics import path_cross_track
-from wmbench.sim.controllers import make_controller
-from wmbench.sim.geometry import clip_controls, unicycle_step, wrap
-from wmbench.sim.reference import start_pose
+from wmbench.sim.geometry import wrap
 
 if TYPE_CHECKING:
     from wmbench.scenario import Scenario
@@ -60,15 +59,21 @@ def run_error_shapes(scenario: Scenario, n_steps: int = 220, pos_rmse: float = 0
                      persist: int = 20, hf_period: int = 4, slow_period: int = 110
                      ) -> dict[str, np.ndarray]:
     """Shadow-plant rollouts, one per shape (batched), on the scenario's path with its
-    pure pursuit. Returns per-shape metrics and traces."""
+    pure pursuit (the plant's: the car's on a bicycle). Returns per-shape metrics and
+    traces. A plant without a path-tracking planar pose (the quadrotor) has none."""
+    plant = scenario.plant
+    if not plant.path_tracking or "pure_pursuit" not in plant.controllers:
+        raise WmbenchError(f"the error-shape experiment needs a path-tracking robot driven by "
+                           f"pure pursuit; the {plant.kind} plant of scenario "
+                           f"{scenario.name!r} is not one")
     lat, head = error_sequences(n_steps, pos_rmse, heading_bias, outage_len, outage_period,
                                 persist, hf_period, slow_period)
     S = len(SHAPES)
     path = scenario.make_path(n_steps, batch=S)
-    ctrl = make_controller("pure_pursuit", path, np.full(S, scenario.speed), n_steps,
-                           **scenario.controller_kwargs("pure_pursuit"))
+    ctrl = scenario.make_controller("pure_pursuit", path, np.full(S, scenario.speed), n_steps)
     cstate = ctrl.init(S)
-    s = start_pose(path)
+    s = plant.start_state(path)
+    u_prev = plant.initial_command(S)
     states = np.empty((S, n_steps, 3))
     seen = np.empty((S, n_steps, 3))
     for k in range(n_steps):
@@ -76,9 +81,9 @@ def run_error_shapes(scenario: Scenario, n_steps: int = 220, pos_rmse: float = 0
         pose = np.stack([s[:, 0] - np.sin(th) * lat[:, k], s[:, 1] + np.cos(th) * lat[:, k],
                          wrap(th + head[:, k])], axis=-1)
         cstate, u = ctrl.act(cstate, pose, k)
-        u = clip_controls(u, scenario.v_limits, scenario.omega_limits)
+        u = plant.clip(u, u_prev)
         states[:, k], seen[:, k] = s, pose
-        s = unicycle_step(s, u[:, 0], u[:, 1], scenario.dt)
+        s, u_prev = plant.step(s, u, scenario.dt), u
     ct = path_cross_track(path, states[..., :2], scenario.cross_track)
     pos_err = np.linalg.norm(seen[..., :2] - states[..., :2], axis=-1)
     return {

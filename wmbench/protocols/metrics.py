@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from wmbench.sim.crosstrack import cross_track
@@ -13,7 +15,8 @@ DIVERGENCE_CT = 1.0  # m
 
 
 def estimate_errors(est: np.ndarray, target: np.ndarray) -> dict[str, np.ndarray]:
-    """Position and heading RMSE over steps. est, target (B, T, 3) -> each (B,)."""
+    """Position and heading RMSE over steps. est, target (B, T, n) -> each (B,): the
+    plant's first two components are its position, the third its heading (attitude)."""
     dx, dy = est[..., 0] - target[..., 0], est[..., 1] - target[..., 1]
     pos = np.sqrt(dx * dx + dy * dy)  # np.linalg.norm(..., axis=-1), bit for bit
     head = wrap(est[..., 2] - target[..., 2])
@@ -46,19 +49,33 @@ def path_cross_track(path: Path, p: np.ndarray, kind: str) -> np.ndarray:
 
 
 def closedloop_metrics(path: Path, target: np.ndarray, est: np.ndarray, u_cmd: np.ndarray,
-                       outage: np.ndarray, cross_track_kind: str, dt: float
+                       outage: np.ndarray, cross_track_kind: str, dt: float,
+                       plant: Any = None, timing: str = "paper",
+                       dead: np.ndarray | None = None
                        ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Per-run closed-loop metrics and the per-step cross-track (B, T) m.
+    """Per-run closed-loop metrics and the per-step tracking error (B, T) m.
 
-    Cross-track is measured at the scored true state of each step (target).
+    The tracking error is the plant's (``Plant.tracking_error``: the cross-track of a
+    path-following robot, the distance to the step's reference point of the quadrotor),
+    measured at the scored true state of each step (target); ``effort_rad2_s2`` its
+    mean squared turn rate (``Plant.effort``). A plant that can crash (``dead`` (B, T):
+    crashed before the step) counts every step after its crash as diverged and adds
+    ``crashed`` (1 or 0) and ``crash_s`` (when, NaN without a crash).
     """
-    ct = path_cross_track(path, target[..., :2], cross_track_kind)
+    from wmbench.sim.plants import UNICYCLE
+
+    plant = plant or UNICYCLE
+    ct = plant.tracking_error(path, target[..., :2], cross_track_kind, timing)
     metrics = {
         "ct_rmse_m": np.sqrt((ct**2).mean(-1)),
         "ct_max_m": ct.max(-1),
-        "effort_rad2_s2": (u_cmd[..., 1] ** 2).mean(-1),
+        "effort_rad2_s2": plant.effort(u_cmd, target),
         "recovery_s": recovery_times(ct, outage, dt),
-        "diverged_frac": (ct > DIVERGENCE_CT).mean(-1),
+        "diverged_frac": plant.divergence(ct, dead, DIVERGENCE_CT).mean(-1),
         **estimate_errors(est, target),
     }
+    if plant.can_crash and dead is not None:
+        hit = dead.any(-1)
+        metrics["crashed"] = hit.astype(float)
+        metrics["crash_s"] = np.where(hit, np.argmax(dead, axis=-1) * dt, np.nan)
     return metrics, ct

@@ -13,14 +13,15 @@ def run_observer(obs: Observer, pose0: np.ndarray, ctx: ObserverContext, u_odo: 
                  z: np.ndarray, mask: np.ndarray, keep_after: Iterable[int] = (),
                  progress: Callable[[int], None] | None = None
                  ) -> tuple[np.ndarray, dict[int, State]]:
-    """Step ``obs`` over a log. pose0 (B, 3); u_odo (B, T, 2); z (B, T, K, 2); mask (B, T, K).
+    """Step ``obs`` over a log. pose0 (B, n); u_odo (B, T, p); z (B, T, C, 2); mask (B, T, C)
+    (the plant's layout: the unicycle's n = 3, p = 2, C = K landmarks).
 
-    Returns the estimates (B, T, 3) and the observer state right after each step in
+    Returns the estimates (B, T, n) and the observer state right after each step in
     ``keep_after`` (a fork point: the state that has processed step t).
     """
     B, T = u_odo.shape[:2]
     state = obs.init(pose0, ctx)
-    est = np.empty((B, T, 3))
+    est = np.empty((B, T, pose0.shape[1]))
     keep = set(int(t) for t in keep_after)
     saved: dict[int, State] = {}
     all_runs = np.arange(B)

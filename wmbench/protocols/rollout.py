@@ -37,23 +37,22 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wmbench.observers.protocol import Observer, ObserverContext, State, concat_states, take_state
 from wmbench.protocols.replay import run_observer
-from wmbench.sim.controllers import TimeIndexedPurePursuit, steer
-from wmbench.sim.geometry import clip_controls, unicycle_step, wrap
-from wmbench.sim.sensing import odometry, sense
+from wmbench.sim.geometry import wrap
+from wmbench.sim.plants.unicycle import Unicycle
 from wmbench.vocabulary import TIMINGS
 
 if TYPE_CHECKING:
     from wmbench.scenario import Scenario
     from wmbench.sim.noise import World
 
-ODOMETRY_PARAMS = ("slip", "sig_v", "gyro_bias", "sig_w")
-SENSING_PARAMS = ("sig_r", "sig_b", "sensor_range")
+ODOMETRY_PARAMS = ("slip", "sig_v", "gyro_bias", "sig_w")  # the unicycle's (Plant.proprio_axes)
+SENSING_PARAMS = ("sig_r", "sig_b", "sensor_range")  # the unicycle's (Plant.sensing_axes)
 
 Grid = Sequence[tuple[int, int | None]]
 
@@ -85,7 +84,7 @@ class RolloutErrors:
 
     pos_err_m (B, F, H): position error at rollout step h = 1..H (index h - 1), m.
     head_err_rad (B, F, H): wrapped heading error (estimate - truth), rad.
-    est, truth (B, F, H, 3): the rollout outputs and the states they are scored
+    est, truth (B, F, H, n): the rollout outputs and the states they are scored
     against, only with ``keep_traces``.
     """
 
@@ -115,49 +114,63 @@ class RolloutErrors:
 class RolloutResult:
     """The replay the forks came from and the errors per (H, k) (k None = inf)."""
 
-    replay_est: np.ndarray  # (B, T, 3)
+    replay_est: np.ndarray  # (B, T, n)
     errors: dict[tuple[int, int | None], RolloutErrors]
 
 
 @dataclass(frozen=True)
 class Sensing:
     """What sensing a policy-coupled rollout with measurements needs. B runs, T steps,
-    K landmarks: the run's standard-normal sensing noise (B, T, K, 2), its active
-    landmark subset (B, K), its outage windows (B, T), sig_r, sig_b and sensor_range
-    (each (B,)) and the landmark map (K, 2) m, all as the episode used them."""
+    K landmarks, C channels: the run's standard-normal sensing noise (B, T, C, 2), its
+    active landmark subset (B, K), its outage windows (B, T), the plant's sensing
+    parameters (sig_r, sig_b, sensor_range, ...: each (B,)), its further per-step draws
+    (B, T) each, the landmark map (K, 2) m and the plant, all as the episode used them."""
 
     meas_noise: np.ndarray
     active: np.ndarray
     outage: np.ndarray
     params: dict[str, np.ndarray]
     landmarks: np.ndarray
+    plant: Any = None  # None: the unicycle
+    extra: dict[str, np.ndarray] | None = None
 
     @classmethod
     def from_world(cls, world: World, scenario: Scenario) -> Sensing:
         """A World's sensing (wmbench.sim.noise) under the scenario's outage convention."""
+        plant = scenario.plant
         return cls(meas_noise=world.meas_noise, active=world.active,
                    outage=world.outage(scenario.outage),
-                   params={p: np.asarray(world.params[p], dtype=float) for p in SENSING_PARAMS},
-                   landmarks=scenario.landmark_xy)
+                   params={p: np.asarray(world.params[p], dtype=float)
+                           for p in plant.sensing_axes},
+                   landmarks=scenario.landmark_xy, plant=plant, extra=world.extra)
 
     def sense(self, s: np.ndarray, run: np.ndarray, step: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
-        """z, mask of rows ``run`` (n,) at log steps ``step`` (n,) from true states s (n, 3)."""
-        return sense(s, {p: v[run] for p, v in self.params.items()}, self.active[run],
-                     self.outage[run, step], self.meas_noise[run, step], self.landmarks)
+        """z, mask of rows ``run`` (n,) at log steps ``step`` (n,) from true states s (n, n_x)."""
+        plant = self.plant or Unicycle()
+        extra = {k: v[run, step] for k, v in (self.extra or {}).items()}
+        return plant.sense(s, {p: v[run] for p, v in self.params.items()}, self.active[run],
+                           self.outage[run, step], self.meas_noise[run, step],
+                           self.landmarks, extra, step)
 
 
 @dataclass(frozen=True)
 class PolicyPlant:
     """What a policy-coupled rollout needs beyond the log. B runs, T steps.
 
-    states (B, T, 3): the logged plant states s_0 .. s_{T-1}.
-    goals (B, T, 2): the time-indexed pure pursuit's goal point per step.
+    states (B, T, n): the logged plant states s_0 .. s_{T-1}.
+    goals (B, T, r): what the plant's policy law reads per step (the unicycle's and the
+    car's time-indexed pure pursuit: its goal point, r = 2; the quadrotor's cascade: its
+    reference position, velocity and acceleration, r = 6).
     v_cmd (B,): the run's commanded speed, m/s.
-    params: the run's slip, sig_v, gyro_bias, sig_w, each (B,).
-    odo_noise (B, T, 2): the run's standard-normal odometry noise.
+    params: the run's proprioception parameters (the unicycle's slip, sig_v, gyro_bias,
+    sig_w), each (B,).
+    odo_noise (B, T, p): the run's standard-normal proprioception noise.
     timing: ``paper`` or ``causal`` (see the module docstring).
     sensing: the run's sensing (needed for update intervals other than inf).
+    plant: the plant (None: the unicycle); law: the policy law's keyword arguments;
+    u_cmd (B, T, u): the logged commands (a rate-limited plant's rollout starts from the
+    fork step's); dead (B, T): the logged plant had crashed before the step.
     """
 
     states: np.ndarray
@@ -171,12 +184,18 @@ class PolicyPlant:
     v_limits: tuple[float, float] = (0.0, 2.5)
     omega_limits: tuple[float, float] = (-3.0, 3.0)
     sensing: Sensing | None = None
+    plant: Any = None
+    law: dict[str, Any] | None = None
+    u_cmd: np.ndarray | None = None
+    dead: np.ndarray | None = None
 
     @classmethod
     def build(cls, states: np.ndarray, path: dict[str, np.ndarray], v_cmd: np.ndarray,
               params: dict[str, np.ndarray], odo_noise: np.ndarray, scenario,
-              timing: str = "paper", sensing: Sensing | None = None) -> PolicyPlant:
-        """From the logged states (B, >= T, 3), the runs' path parameters (each (B,)) and
+              timing: str = "paper", sensing: Sensing | None = None,
+              u_cmd: np.ndarray | None = None, dead: np.ndarray | None = None
+              ) -> PolicyPlant:
+        """From the logged states (B, >= T, n), the runs' path parameters (each (B,)) and
         speed (B,) m/s under ``scenario``; T is the episode length, that of ``odo_noise``."""
         if timing not in TIMINGS:
             raise ValueError(f"unknown timing {timing!r}")
@@ -184,13 +203,16 @@ class PolicyPlant:
         if states.shape[1] < T:
             raise ValueError(f"need the states s_0 .. s_{T - 1}, got {states.shape[1]}")
         v_cmd = np.asarray(v_cmd, dtype=float)
-        kw = scenario.controller_kwargs("pure_pursuit_time")
-        ctrl = TimeIndexedPurePursuit(scenario.make_path(T, overrides=path), v_cmd, T, **kw)
-        return cls(states=states, goals=ctrl.goals(), v_cmd=v_cmd,
-                   params={p: np.asarray(params[p], dtype=float) for p in ODOMETRY_PARAMS},
-                   odo_noise=odo_noise, timing=timing, lookahead=ctrl.lookahead,
+        plant = scenario.plant
+        kw = scenario.controller_kwargs(plant.policy_controller)
+        goals = plant.policy_reference(scenario.make_path(T, overrides=path), v_cmd, T, kw)
+        return cls(states=states, goals=goals, v_cmd=v_cmd,
+                   params={p: np.asarray(params[p], dtype=float) for p in plant.proprio_axes},
+                   odo_noise=odo_noise, timing=timing,
+                   lookahead=float(kw.get("lookahead", 0.8)),
                    dt=scenario.dt, v_limits=scenario.v_limits,
-                   omega_limits=scenario.omega_limits, sensing=sensing)
+                   omega_limits=scenario.omega_limits, sensing=sensing, plant=plant, law=kw,
+                   u_cmd=u_cmd, dead=dead)
 
 
 # ---------------------------------------------------------------------------- forks
@@ -229,15 +251,15 @@ def _horizon_plan(Hs: list[int], fk: _Forks, T: int) -> tuple[int, list[int]]:
 class _Collector:
     """Scatter per-step errors of the lockstep batch into (B, F_H, H) arrays per horizon."""
 
-    def __init__(self, Hs: list[int], fk: _Forks, T: int, keep_traces: bool):
+    def __init__(self, Hs: list[int], fk: _Forks, T: int, keep_traces: bool, n_x: int = 3):
         self.fk, self.keep = fk, keep_traces
         self.n_rows = {H: fk.rows(H, T) for H in Hs}
         B = fk.B
         self.pos = {H: np.empty((B, n // B, H)) for H, n in self.n_rows.items()}
         self.head = {H: np.empty((B, n // B, H)) for H, n in self.n_rows.items()}
-        self.est = {H: np.empty((B, n // B, H, 3)) for H, n in self.n_rows.items()} \
+        self.est = {H: np.empty((B, n // B, H, n_x)) for H, n in self.n_rows.items()} \
             if keep_traces else {}
-        self.truth = {H: np.empty((B, n // B, H, 3)) for H, n in self.n_rows.items()} \
+        self.truth = {H: np.empty((B, n // B, H, n_x)) for H, n in self.n_rows.items()} \
             if keep_traces else {}
 
     def add(self, h: int, est: np.ndarray, truth: np.ndarray) -> None:
@@ -250,8 +272,9 @@ class _Collector:
             self.pos[H][:, :, h - 1] = pos[:n].reshape(-1, B).T
             self.head[H][:, :, h - 1] = head[:n].reshape(-1, B).T
             if self.keep:
-                self.est[H][:, :, h - 1] = est[:n].reshape(-1, B, 3).transpose(1, 0, 2)
-                self.truth[H][:, :, h - 1] = truth[:n].reshape(-1, B, 3).transpose(1, 0, 2)
+                nx = est.shape[1]
+                self.est[H][:, :, h - 1] = est[:n].reshape(-1, B, nx).transpose(1, 0, 2)
+                self.truth[H][:, :, h - 1] = truth[:n].reshape(-1, B, nx).transpose(1, 0, 2)
 
     def result(self, H: int, k: int | None, mode: str) -> RolloutErrors:
         F = self.n_rows[H] // self.fk.B
@@ -274,7 +297,7 @@ def measured_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
                       progress: Callable[[], None] | None = None) -> RolloutResult:
     """Rollouts with logged odometry and measurements every k-th step, for every (H, k).
 
-    pose0 (B, 3); u_odo (B, T, 2); z (B, T, K, 2); mask (B, T, K); target (B, T, 3).
+    pose0 (B, n); u_odo (B, T, p); z (B, T, C, 2); mask (B, T, C); target (B, T, n).
     grid: (H, k) pairs, k None for inf. One replay; then every fork of every run rolls
     forward in lockstep. Work that is the same for several k is done once:
 
@@ -296,7 +319,7 @@ def measured_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
 
     ks = list(dict.fromkeys(k for _, k in grid))
     Hs_of = {k: sorted(H for H, kk in grid if kk == k) for k in ks}
-    cols = {k: _Collector(Hs_of[k], fk, T, keep_traces) for k in ks}
+    cols = {k: _Collector(Hs_of[k], fk, T, keep_traces, pose0.shape[1]) for k in ks}
     z_none = np.zeros((fk.run.size, *z.shape[2:]))
     m_none = np.zeros((fk.run.size, mask.shape[2]), dtype=bool)
 
@@ -397,7 +420,10 @@ def policy_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
     est, state0 = _replay_forks(obs, pose0, ctx, u_odo, z, mask, fk.forks, tick)
 
     H_max, need = _horizon_plan(Hs, fk, T)
-    col = _Collector(Hs, fk, T, keep_traces)
+    col = _Collector(Hs, fk, T, keep_traces, pose0.shape[1])
+    robot = plant.plant if plant.plant is not None else \
+        Unicycle(plant.v_limits, plant.omega_limits)
+    law = plant.law if plant.law is not None else {"lookahead": plant.lookahead}
     n = need[0]
     rows = np.arange(n)
     run, t, kj = fk.run[:n] % B, fk.t[:n], fk.run[:n] // B
@@ -412,18 +438,29 @@ def policy_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
     k_of = np.array([0 if k is None else k for k in ks], dtype=np.int64)[kj]  # 0: inf
     z_none = np.zeros((n, *z.shape[2:]))
     m_none = np.zeros((n, mask.shape[2]), dtype=bool)
+    # the command held before the fork's first rollout step (a rate limit starts from it)
+    u_prev = plant.u_cmd[run, t] if plant.u_cmd is not None else robot.initial_command(n)
+    dead = None
+    if robot.can_crash:  # a copy of a crashed plant stays crashed
+        dead = plant.dead[run, t + 1].copy() if plant.dead is not None else \
+            np.zeros(n, dtype=bool)
     for h in range(1, H_max + 1):
         if need[h - 1] < n:
             n = need[h - 1]
             state = take_state(state, np.arange(n))
             run, t, s, seen, goals, v_cmd = run[:n], t[:n], s[:n], seen[:n], goals[:n], v_cmd[:n]
-            k_of = k_of[:n]
+            k_of, u_prev = k_of[:n], u_prev[:n]
+            dead = None if dead is None else dead[:n]
             params = {p: v[:n] for p, v in params.items()}
-        # The time-indexed pure pursuit's steering law on its goal for log step t + h.
-        u = clip_controls(steer(seen, goals[:, h], v_cmd, plant.lookahead), plant.v_limits,
-                          plant.omega_limits)
-        uo = odometry(u, params, plant.odo_noise[run, t + h])
-        s_next = unicycle_step(s, u[:, 0], u[:, 1], plant.dt)
+        # The plant's time-indexed policy law on its reference for log step t + h (the
+        # unicycle's: the time-indexed pure pursuit's steering law on its goal).
+        u = robot.clip(robot.policy_law(goals[:, h], seen, v_cmd, law), u_prev)
+        uo = robot.proprioception(s, u, plant.dt, params, plant.odo_noise[run, t + h], dead)
+        s_next = robot.step(s, u, plant.dt)
+        if dead is not None:
+            if dead.any():
+                s_next[dead] = s[dead]
+            dead = dead | robot.crashed(s_next)
         zz, mm = z_none[:n], m_none[:n]
         deliver = (k_of > 0) & (h % np.maximum(k_of, 1) == 0)
         if deliver.any():
@@ -435,7 +472,7 @@ def policy_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
             zz[d], mm[d] = zd, md
         state, seen = obs.step(state, uo, zz, mm)
         col.add(h, seen, s if plant.timing == "paper" else s_next)
-        s = s_next
+        s, u_prev = s_next, u
         tick()
     errors = {}
     for j, k in enumerate(ks):

@@ -79,6 +79,11 @@ class Episode:
         if self.controller not in CONTROLLERS:
             raise WmbenchError(f"unknown controller {self.controller!r}; "
                                f"known: {', '.join(CONTROLLERS)}")
+        plant = self.scenario.plant
+        if self.controller not in plant.controllers:
+            raise WmbenchError(f"controller {self.controller!r} does not drive the "
+                               f"{plant.kind} plant of scenario {self.scenario.name!r}; its "
+                               f"controllers: {', '.join(plant.controllers)}")
 
     def to_json(self) -> dict[str, Any]:
         return {"n_steps": self.n_steps, "timing": self.timing, "controller": self.controller,
@@ -89,9 +94,12 @@ class Episode:
         return f"{self.scenario.name}|{self.controller}|{self.timing}|{self.n_steps}"
 
     def columns(self) -> dict[str, Any]:
-        """The settings every per-run row carries (view columns)."""
-        return {"scenario": self.scenario.name, "controller": self.controller,
-                "timing": self.timing, "steps": self.n_steps}
+        """The settings every per-run row carries (view columns); a plant other than the
+        unicycle adds ``plant`` (a unicycle's rows are as they always were: the views
+        give a table without the column the plant ``unicycle``)."""
+        out = {"scenario": self.scenario.name, "controller": self.controller,
+               "timing": self.timing, "steps": self.n_steps}
+        return out | plant_column(self.scenario)
 
     def options(self) -> list[str]:
         """CLI options that reproduce these settings (defaults left out)."""
@@ -271,7 +279,20 @@ class UnitBase:
         return {"label": self.label, "slot": self.slot, "command": self.command()}
 
 
+def plant_column(scenario) -> dict[str, str]:
+    """``{"plant": kind}`` for a scenario whose plant is not the unicycle, else {} (a
+    unicycle's tables stay byte for byte as before the plant seam; the store's views
+    give a table without the column the plant ``unicycle``)."""
+    kind = scenario.plant.kind
+    return {} if kind == "unicycle" else {"plant": kind}
+
+
 def check_condition(cond: Condition, ep: Episode) -> None:
+    want = ep.scenario.axes.plant
+    if cond.plant != want:
+        raise WmbenchError(f"condition {cond.name!r} is a {cond.plant} condition; scenario "
+                           f"{ep.scenario.name!r} has the {want} plant (its conditions file: "
+                           f"{ep.scenario.axes.conditions_file})")
     cond.check_episode(ep.n_steps)
     if cond.n_landmarks > ep.scenario.K:
         raise WmbenchError(f"condition {cond.name!r}: n_landmarks {cond.n_landmarks} exceeds "

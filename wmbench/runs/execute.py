@@ -274,6 +274,7 @@ def preflight(store, units: Sequence) -> None:
 
     from wmbench.observers.checker import guard
     from wmbench.observers.protocol import ObserverContext
+    from wmbench.observers.registry import check_supports
     from wmbench.runs.kinds.learned import observer_params as _params
 
     seen: set[str] = set()
@@ -283,18 +284,24 @@ def preflight(store, units: Sequence) -> None:
             continue
         seen.add(spec.id)
         c, sc = u.condition, u.episode.scenario
+        check_supports(spec, sc)
         obs = guard(spec.make(_params(store, spec)), spec.name)
         B = 2
-        ctx = ObserverContext(**{k: np.full(B, float(getattr(c, k)))
-                                 for k in ("sig_v", "sig_w", "sig_r", "sig_b")},
-                              landmarks=sc.landmark_xy, dt=sc.dt)
-        state = obs.init(np.array([[0.0, 0.0, 0.0], [1.0, -0.5, 0.5]]), ctx)
-        K = ctx.landmarks.shape[0]
-        z, mask = np.zeros((B, K, 2)), np.zeros((B, K), dtype=bool)
+        plant, lay = sc.plant, sc.layout
+        ctx = ObserverContext.from_params({k: np.full(B, float(getattr(c, k)))
+                                           for k in plant.axes.told}, sc.landmark_xy, sc.dt,
+                                          plant)
+        pose0 = np.zeros((B, lay.n_state))
+        pose0[1, :3] = (1.0, -0.5, 0.5)
+        state = obs.init(pose0, ctx)
+        C = lay.n_channels(sc.K)
+        z, mask = np.zeros((B, C, 2)), np.zeros((B, C), dtype=bool)
         d = ctx.landmarks[0] - np.array([0.0, 0.0])
-        z[0, 0] = (np.hypot(*d), np.arctan2(d[1], d[0]))
-        mask[0, 0] = True
-        obs.step(state, np.array([[1.0, 0.1], [0.8, -0.2]]), z, mask)
+        j = C - sc.K  # the first landmark's channel
+        z[0, j] = (np.hypot(*d), np.arctan2(d[1], d[0]))
+        mask[0, j] = True
+        u_odo = np.tile(np.array([[1.0, 0.1, 0.0], [0.8, -0.2, 0.0]]), (1, 2))[:, :lay.n_proprio]
+        obs.step(state, u_odo, z, mask)
 
 
 def _compute(store, units, tasks, executor, rep: Reporter, run: Run,

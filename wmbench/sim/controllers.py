@@ -310,6 +310,9 @@ _CLASSES = {"pure_pursuit": PurePursuit, "pure_pursuit_time": TimeIndexedPurePur
 
 def controller_params(name: str) -> tuple[str, ...]:
     """The keyword parameters ``make_controller`` accepts for controller ``name``."""
+    if name in CONTROLLERS and name not in _CLASSES:
+        raise ValueError(f"controller {name!r} does not drive the unicycle; its controllers: "
+                         f"{', '.join(_CLASSES)}")
     if name not in _CLASSES:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     return tuple(f.name for f in fields(_CLASSES[name])

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable
-from dataclasses import dataclass, fields
-from typing import Protocol, TypedDict
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol, TypedDict
 
 import numpy as np
 
@@ -46,9 +46,14 @@ class Scenario(Protocol):
 
     def path_numbers(self) -> dict[str, float]: ...
 
+    @property
+    def plant(self) -> Any: ...
+
+
 PARAMS = ("sig_v", "sig_w", "slip", "gyro_bias", "sig_r", "sig_b", "dropout_len",
           "dropout_period", "n_landmarks", "sensor_range")
 N_STREAMS = 5  # child streams per run: landmarks, phase, path, odometry, measurement
+# (a plant with further per-step draws has more: ``Plant.n_streams``, ``Plant.extra_draws``)
 
 
 def run_entropy(protocol: str, label: str, seed: int) -> list[int]:
@@ -67,13 +72,14 @@ def run_seed_sequence(protocol: str, label: str, seed: int) -> np.random.SeedSeq
 class World:
     """Everything random about a batch of B runs of T steps, plus their parameters."""
 
-    params: dict[str, np.ndarray]  # each (B,), see PARAMS
+    params: dict[str, np.ndarray]  # each (B,): the condition axes (the unicycle's: PARAMS)
     path: dict[str, np.ndarray]  # per-run reference-path parameters, each (B,)
     v_cmd: np.ndarray  # (B,) m/s
-    odo_noise: np.ndarray  # (B, T, 2) standard normal (v, omega)
-    meas_noise: np.ndarray  # (B, T, K, 2) standard normal (range, bearing)
+    odo_noise: np.ndarray  # (B, T, P) standard normal, one per proprioceptive component
+    meas_noise: np.ndarray  # (B, T, C, 2) standard normal, per exteroceptive channel
     phase: np.ndarray  # (B,) int, outage phase in [0, period)
     active: np.ndarray  # (B, K) bool, the run's active landmark subset
+    extra: dict[str, np.ndarray] = field(default_factory=dict)  # a plant's draws, (B, T)
 
     @property
     def batch(self) -> int:
@@ -88,8 +94,9 @@ class World:
         return World(
             params={k: v[idx] for k, v in self.params.items()},
             path={k: v[idx] for k, v in self.path.items()},
+            extra={k: v[idx] for k, v in self.extra.items()},
             **{f.name: getattr(self, f.name)[idx] for f in fields(self)
-               if f.name not in ("params", "path")},
+               if f.name not in ("params", "path", "extra")},
         )
 
     def outage(self, convention: str) -> np.ndarray:
@@ -118,18 +125,20 @@ class RunDraw(TypedDict):
     path: dict[str, np.float64]  # reference-path parameters
     v_cmd: np.float64  # m/s
     odo_noise: np.ndarray  # (T, 2) standard normal
-    meas_noise: np.ndarray  # (T, K, 2) standard normal
+    meas_noise: np.ndarray  # (T, C, 2) standard normal
     phase: np.int64  # outage phase
     active: np.ndarray  # (K,) bool
+    extra: dict[str, np.ndarray]  # a plant's further draws, (T,) each
 
 
 def draw_run(params: dict[str, float], ss: np.random.SeedSequence, n_steps: int,
              scenario: Scenario, randomize_path: bool) -> RunDraw:
     """Draw one run's noise from its SeedSequence. Returns per-run arrays (no batch axis).
 
-    The run's streams are ``default_rng(c) for c in ss.spawn(N_STREAMS)``, see ``_draw``.
+    The run's streams are ``default_rng(c) for c in ss.spawn(n)``, n the plant's
+    ``n_streams`` (N_STREAMS for the unicycle), see ``_draw``.
     """
-    children = ss.spawn(N_STREAMS)
+    children = ss.spawn(scenario.plant.n_streams)
     return _draw(params, lambda i: np.random.default_rng(children[i]), n_steps, scenario,
                  randomize_path)
 
@@ -140,9 +149,12 @@ def _draw(params: dict[str, float], stream: Callable[[int], np.random.Generator]
     each is used once, in order: 0 the active landmark subset, 1 the outage phase, 2 the
     path (uniforms: u[0] -> the first randomized path parameter, u[1] -> the commanded
     speed, u[2:] -> further randomized path parameters, in the family's order), 3 the
-    odometry noise, 4 the measurement noise.
+    odometry noise, 4 the measurement noise (one row per exteroceptive channel), then the
+    plant's further draws (``Plant.extra_draws``: 5 the quadrotor's fix dropouts).
     """
     K = scenario.K
+    plant = scenario.plant
+    layout = plant.layout
     perm = stream(0).permutation(K)
     active = np.zeros(K, dtype=bool)
     active[perm[: int(params["n_landmarks"])]] = True
@@ -160,21 +172,23 @@ def _draw(params: dict[str, float], stream: Callable[[int], np.random.Generator]
         v = scenario.speed
     return RunDraw(
         path=path, v_cmd=np.float64(v),
-        odo_noise=stream(3).standard_normal((n_steps, 2)),
-        meas_noise=stream(4).standard_normal((n_steps, K, 2)),
-        phase=np.int64(phase), active=active,
+        odo_noise=stream(3).standard_normal((n_steps, layout.n_proprio)),
+        meas_noise=stream(4).standard_normal((n_steps, layout.n_channels(K), 2)),
+        phase=np.int64(phase), active=active, extra=plant.extra_draws(stream, n_steps),
     )
 
 
 def stack_world(param_rows: list[dict[str, float]], runs: list[RunDraw]) -> World:
-    """Stack per-run draws into one World with a leading batch axis."""
-    params = {p: np.array([row[p] for row in param_rows], dtype=float) for p in PARAMS}
+    """Stack per-run draws into one World with a leading batch axis (the parameters of
+    the first row's axes, in its order: the unicycle's are PARAMS)."""
+    params = {p: np.array([row[p] for row in param_rows], dtype=float) for p in param_rows[0]}
     path = {k: np.array([r["path"][k] for r in runs], dtype=float) for k in runs[0]["path"]}
     return World(params=params, path=path, v_cmd=np.stack([r["v_cmd"] for r in runs]),
                  odo_noise=np.stack([r["odo_noise"] for r in runs]),
                  meas_noise=np.stack([r["meas_noise"] for r in runs]),
                  phase=np.stack([r["phase"] for r in runs]),
-                 active=np.stack([r["active"] for r in runs]))
+                 active=np.stack([r["active"] for r in runs]),
+                 extra={k: np.stack([r["extra"][k] for r in runs]) for k in runs[0]["extra"]})
 
 
 def draw_world(conditions: list[Condition], seeds: list[int], protocol: str, n_steps: int,
@@ -186,7 +200,8 @@ def draw_world(conditions: list[Condition], seeds: list[int], protocol: str, n_s
     """
     rows = [c.params() for c in conditions]
     states = child_states([run_entropy(protocol, c.name, s)
-                           for c, s in zip(conditions, seeds, strict=True)], N_STREAMS)
+                           for c, s in zip(conditions, seeds, strict=True)],
+                          scenario.plant.n_streams)
     gen = Streams()
     runs = [_draw(row, _child_streams(gen, st), n_steps, scenario, randomize_path)
             for row, st in zip(rows, states, strict=True)]

@@ -57,7 +57,7 @@ def connect(store: Store, *, unsafe: bool = False,
         if kind == CATALOGUE:  # the catalogue's name wins
             continue
         register_files(con, kind, [v.ref.path for v in vs], [v.schema for v in vs],
-                       dedupe=True)
+                       dedupe=True, defaults=VIEW_DEFAULTS)
     mans = [v.manifest for v in scan.artifacts]
     cat = pa.table({
         "kind": pa.array([m["kind"] for m in mans], pa.string()),
@@ -88,11 +88,15 @@ def glob_escape(path: str | Path) -> str:
 
 
 DEDUPE_COLUMNS = ("config_key", "seed", "n_seeds", "artifact")
+# Columns every view has: a table written without one holds its default. Every artifact
+# written before the plant seam is a unicycle's, and a unicycle's tables are still
+# written without the column (so they stay byte-identical): ``plant`` reads "unicycle".
+VIEW_DEFAULTS = {"plant": "unicycle"}
 
 
 def register_files(con: duckdb.DuckDBPyConnection, name: str, files: Sequence[str | Path],
                    schemas: Sequence[pa.Schema | None] | None = None,
-                   dedupe: bool = False) -> None:
+                   dedupe: bool = False, defaults: dict[str, str] | None = None) -> None:
     """Create view ``name`` over exactly ``files`` (Parquet), with the semantics of
     ``read_parquet(files, union_by_name = true)`` but no path ever reaching DuckDB, so
     nothing is globbed (a ``*`` or ``[`` in a path is just a character) and it works with
@@ -104,6 +108,9 @@ def register_files(con: duckdb.DuckDBPyConnection, name: str, files: Sequence[st
     ``config_key``: e.g. ``--seeds 10`` then ``--seeds 20``) appears once, from the
     artifact with the most seeds (then the smallest key); ``<name>_all`` keeps every
     copy.
+
+    ``defaults``: column -> text value a file without that column reads (``VIEW_DEFAULTS``
+    for the store's views).
     """
     if not re.fullmatch(r"[a-z][a-z0-9_]*", name):
         raise WmbenchError(f"bad view name {name!r}")
@@ -128,7 +135,9 @@ def register_files(con: duckdb.DuckDBPyConnection, name: str, files: Sequence[st
     for i, (schema, paths) in enumerate(groups.values()):
         part = f"_wm_{name}_{i}"
         con.register(part, ds.dataset(paths, schema=schema, format=fmt, filesystem=fs))
-        parts.append(f'SELECT * FROM "{part}"')
+        fill = "".join(f", '{v}' AS \"{c}\"" for c, v in (defaults or {}).items()
+                       if c not in schema.names and re.fullmatch(r"[a-z0-9_]+", v))
+        parts.append(f'SELECT *{fill} FROM "{part}"')
     union = " UNION ALL BY NAME ".join(parts)
     if dedupe and all(set(DEDUPE_COLUMNS) <= set(s.names) for s, _ in groups.values()):
         con.execute(f'CREATE OR REPLACE VIEW "{name}_all" AS {union}')

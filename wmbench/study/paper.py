@@ -260,7 +260,7 @@ class StudyContext:
     def conds(self, spec: str) -> list[Condition]:
         from wmbench.config import load_conditions
 
-        return load_conditions().resolve(spec)
+        return load_conditions(axes=self.scenario.axes).resolve(spec)
 
 
 def stage_units(ctx: StudyContext, stage: str) -> list:

@@ -130,7 +130,7 @@ class ClosedLoopTask:
         log, path = run_episodes(world, sc, ep.controller, ep.timing, observers,
                                  progress=lambda k: tick(), record_sensing=False)
         metrics, ct = closedloop_metrics(path, log.target, log.est, log.u_cmd, log.outage,
-                                         sc.cross_track, sc.dt)
+                                         sc.cross_track, sc.dt, sc.plant, ep.timing, log.dead)
         n_out = len(self.observers) * len(self.runs)
         wall = (time.perf_counter() - t0) / n_out
         B0 = world.batch
@@ -154,17 +154,22 @@ class ClosedLoopTask:
 
 
 def _closedloop_steps(u: ClosedLoopUnit, seeds, log, ct, sl: slice) -> pa.Table:
+    """Per-step true and estimated states, tracking error and commands (named by the
+    plant's layout; a plant that can crash adds ``dead``)."""
     tg, est = log.target[sl], log.est[sl]
     n, T = tg.shape[:2]
+    plant = u.episode.scenario.plant
+    lay = plant.layout
+    uc = log.u_cmd[sl]
+    dead = {"dead": log.dead[sl].ravel()} if plant.can_crash else {}
     return pa.table({
         "observer": [u.observer.name] * (n * T), "condition": [u.condition.name] * (n * T),
         "seed": np.repeat(seeds, T), "step": np.tile(np.arange(T), n),
-        "x_true_m": tg[..., 0].ravel(), "y_true_m": tg[..., 1].ravel(),
-        "theta_true_rad": tg[..., 2].ravel(),
-        "x_est_m": est[..., 0].ravel(), "y_est_m": est[..., 1].ravel(),
-        "theta_est_rad": est[..., 2].ravel(),
-        "ct_m": ct[sl].ravel(), "v_cmd": log.u_cmd[sl][..., 0].ravel(),
-        "omega_cmd": log.u_cmd[sl][..., 1].ravel(), "outage": log.outage[sl].ravel(),
+        **{c: tg[..., i].ravel() for i, c in enumerate(lay.state_columns("_true"))},
+        **{c: est[..., i].ravel() for i, c in enumerate(lay.state_columns("_est"))},
+        "ct_m": ct[sl].ravel(),
+        **{c: uc[..., i].ravel() for i, c in enumerate(lay.control_columns())},
+        "outage": log.outage[sl].ravel(), **dead,
         **observer_columns(u.observer, n * T), **settings_columns(u, n * T),
     })
 

@@ -11,7 +11,15 @@ import numpy as np
 import pyarrow as pa
 
 from wmbench.errors import WmbenchError
-from wmbench.runs.base import _NOTICK, BuildContext, Output, Sizing, Tick, UnitBase
+from wmbench.runs.base import (
+    _NOTICK,
+    BuildContext,
+    Output,
+    Sizing,
+    Tick,
+    UnitBase,
+    plant_column,
+)
 
 if TYPE_CHECKING:
     from wmbench.scenario import Scenario
@@ -65,6 +73,11 @@ class ErrorShapeUnit(UnitBase):
             from wmbench.scenario import load_scenario
 
             object.__setattr__(self, "scenario", load_scenario())
+        plant = self.scenario.plant
+        if not plant.path_tracking:
+            raise WmbenchError(f"the error-shape experiment needs a path-tracking robot; the "
+                               f"{plant.kind} plant of scenario {self.scenario.name!r} follows "
+                               "a time-parameterized reference")
 
     @property
     def config(self):
@@ -104,14 +117,19 @@ class ErrorShapeTask:
         r = run_error_shapes(self.unit.scenario, **asdict(self.unit.settings))
         wall = time.perf_counter() - t0
         S, T = r["states"].shape[:2]
+        sc = self.unit.scenario
+        x, y = sc.layout.state_columns("_true")[:2]
+        xs, ys = sc.layout.state_columns("_seen")[:2]
+        plant = {k: [v] * (S * T) for k, v in plant_column(sc).items()}
         steps = pa.table({
             "shape": np.repeat(r["shape"], T), "step": np.tile(np.arange(T), S),
-            "x_true_m": r["states"][..., 0].ravel(), "y_true_m": r["states"][..., 1].ravel(),
-            "x_seen_m": r["seen"][..., 0].ravel(), "y_seen_m": r["seen"][..., 1].ravel(),
-            "lat_err_m": r["lat_err"].ravel(), "ct_m": r["ct"].ravel(),
+            x: r["states"][..., 0].ravel(), y: r["states"][..., 1].ravel(),
+            xs: r["seen"][..., 0].ravel(), ys: r["seen"][..., 1].ravel(),
+            "lat_err_m": r["lat_err"].ravel(), "ct_m": r["ct"].ravel(), **plant,
         })
-        table = pa.table({k: r[k] for k in ("shape", "pos_rmse_m", "head_rmse_rad", "ct_rmse_m",
-                                            "ct_max_m")})
+        table = pa.table({**{k: r[k] for k in ("shape", "pos_rmse_m", "head_rmse_rad",
+                                               "ct_rmse_m", "ct_max_m")},
+                          **{k: [v] * S for k, v in plant_column(sc).items()}})
         assert list(table.column("shape").to_pylist()) == list(SHAPES)
         tick()
         return [Output(self.unit.key, 0, 1, {"errorshape_steps": steps, "errorshape": table}, wall)]

@@ -18,6 +18,8 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import pyarrow as pa
+
 from wmbench.errors import WmbenchError
 from wmbench.runs.base import (
     _NOTICK,
@@ -28,6 +30,7 @@ from wmbench.runs.base import (
     Sizing,
     Tick,
     UnitBase,
+    plant_column,
     seed_option,
 )
 from wmbench.stats.catalog import Metric
@@ -187,6 +190,9 @@ class RankTask:
             tables["rank_resamples"] = res.resamples
         if res.replicates is not None:
             tables["rank_replicates"] = res.replicates
+        for name, value in plant_column(u.episode.scenario).items():  # not the unicycle's
+            tables = {k: t.append_column(name, pa.array([value] * t.num_rows, pa.string()))
+                      if isinstance(t, pa.Table) else t for k, t in tables.items()}
         tick()
         # the notes the stored tables cannot give back (seeds left out) go in the manifest;
         # the result itself (its SQL script) is this command's only

@@ -118,7 +118,7 @@ class ReplayTask:
 def replay_outputs(parts: Sequence[tuple[Part, slice]], lg: LogArrays, est: np.ndarray,
                     t0: float) -> list[Output]:
     """The replay tables of ReplayUnit parts, each with its rows of ``lg``, from the
-    replay's estimates ``est`` (B, T, 3) (``t0``: when the task started). Every score is a
+    replay's estimates ``est`` (B, T, n) (``t0``: when the task started). Every score is a
     function of a run's own rows: the rows of ``lg`` no part names change nothing."""
     from wmbench.protocols.metrics import estimate_errors
 
@@ -146,7 +146,6 @@ def _control_scores(lg: LogArrays, ep, est: np.ndarray):
     """The control-oriented scores of a replay (wmbench.protocols.control_scores): the
     logged episode's path and controller, rebuilt as the expert ran them."""
     from wmbench.protocols.control_scores import replay_control_scores
-    from wmbench.sim.controllers import make_controller
 
     sc = ep.scenario
     T = lg.u_odo.shape[1]
@@ -154,7 +153,8 @@ def _control_scores(lg: LogArrays, ep, est: np.ndarray):
     kw = sc.controller_kwargs(ep.controller)
 
     def controller(rows):
-        return make_controller(ep.controller, path.take(rows), lg.speed[rows], T, **kw)
+        return sc.plant.make_controller(ep.controller, path.take(rows), lg.speed[rows], T,
+                                        **kw)
 
     return replay_control_scores(path, controller, est, lg.target, sc, ep.controller,
                                  ep.timing)
@@ -165,13 +165,13 @@ def _replay_steps(u: ReplayUnit, conds, seeds, est, target,
     n, T = est.shape[:2]
     pos = np.linalg.norm(est[..., :2] - target[..., :2], axis=-1)
     head = wrap(est[..., 2] - target[..., 2])
+    lay = u.trajectories.episode.scenario.layout
     return pa.table({
         "observer": [u.observer.name] * (n * T),
         "condition": np.repeat([c.name for c in conds], T),
         "seed": np.repeat(np.asarray(seeds, dtype=np.int64), T),
         "step": np.tile(np.arange(T), n),
-        "x_est_m": est[..., 0].ravel(), "y_est_m": est[..., 1].ravel(),
-        "theta_est_rad": est[..., 2].ravel(),
+        **{c: est[..., i].ravel() for i, c in enumerate(lay.state_columns("_est"))},
         "pos_err_m": pos.ravel(), "head_err_rad": head.ravel(),
         **{k: v.ravel() for k, v in extra.items()},
         **observer_columns(u.observer, n * T), **settings_columns(u, n * T, u.trajectories),

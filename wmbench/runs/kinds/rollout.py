@@ -38,7 +38,7 @@ from wmbench.runs.kinds.learned import observer_params, observer_upstream
 from wmbench.runs.kinds.replay import ReplayUnit, replay_outputs
 from wmbench.runs.kinds.trajectories import LazyLogs, LogArrays, TrajectoriesUnit
 from wmbench.stats.catalog import Metric
-from wmbench.vocabulary import MODES, POLICY_CONTROLLER, k_label
+from wmbench.vocabulary import MODES, k_label
 
 if TYPE_CHECKING:
     from wmbench.observers.registry import ObserverSpec
@@ -86,8 +86,8 @@ class RolloutUnit(UnitBase):
         cfg = {"protocol": "rollout", "version": VERSION,
                "observer": self.observer.identity(), "mode": self.mode, "H": int(self.H),
                "k": k_label(self.k), "warmup": int(self.warmup), "stride": int(self.stride)}
-        if self.mode == "policy":
-            cfg["controller"] = POLICY_CONTROLLER
+        if self.mode == "policy":  # the plant's time-indexed law (the unicycle's: POLICY_CONTROLLER)
+            cfg["controller"] = self.trajectories.episode.scenario.plant.policy_controller
         return cfg
 
     @property
@@ -215,18 +215,21 @@ def _policy_plant(lg: LogArrays, trajs: Sequence[Part], with_sensing: bool = Fal
     """Regenerate each run's odometry noise (and its sensing, ``with_sensing``) and check
     that it reproduces the log."""
     from wmbench.protocols.rollout import PolicyPlant, Sensing
-    from wmbench.sim.sensing import odometry
 
     ep = trajs[0].unit.episode
+    plant = ep.scenario.plant
     world = world_of(trajs, "replay", True)
     T = lg.u_odo.shape[1]
     if set(world.path) != set(lg.path) or not all(
             np.allclose(world.path[k], lg.path[k], rtol=0, atol=1e-9) for k in world.path):
         raise WmbenchError("the regenerated noise does not match the trajectory logs "
                            "(path parameters differ); resimulate them with --force")
-    params = {p: np.repeat(world.params[p], T) for p in ("slip", "sig_v", "gyro_bias", "sig_w")}
-    odo = odometry(lg.u_cmd.reshape(-1, 2), params, world.odo_noise.reshape(-1, 2))
-    if not np.allclose(odo, lg.u_odo.reshape(-1, 2), rtol=0, atol=1e-9):
+    params = {p: np.repeat(world.params[p], T) for p in plant.proprio_axes}
+    n_u, n_p, n_x = (plant.layout.n_control, plant.layout.n_proprio, plant.layout.n_state)
+    dead = None if lg.dead is None else lg.dead.reshape(-1)
+    odo = plant.proprioception(lg.states.reshape(-1, n_x), lg.u_cmd.reshape(-1, n_u),
+                               ep.scenario.dt, params, world.odo_noise.reshape(-1, n_p), dead)
+    if not np.allclose(odo, lg.u_odo.reshape(-1, n_p), rtol=0, atol=1e-9):
         raise WmbenchError("the regenerated odometry noise does not reproduce the trajectory "
                            "logs; resimulate them with --force")
     sensing = None
@@ -235,13 +238,13 @@ def _policy_plant(lg: LogArrays, trajs: Sequence[Part], with_sensing: bool = Fal
         B = lg.u_odo.shape[0]
         rows = np.repeat(np.arange(B), T)
         steps = np.tile(np.arange(T), B)
-        z, m = sensing.sense(lg.target.reshape(-1, 3), rows, steps)  # z_k is taken at target_k
+        z, m = sensing.sense(lg.target.reshape(-1, n_x), rows, steps)  # z_k is taken at target_k
         if not (np.array_equal(m, lg.mask.reshape(m.shape))
                 and np.allclose(z, lg.z.reshape(z.shape), rtol=0, atol=1e-9)):
             raise WmbenchError("the regenerated sensing noise does not reproduce the trajectory "
                                "logs; resimulate them with --force")
     return PolicyPlant.build(lg.states, lg.path, lg.speed, world.params, world.odo_noise,
-                             ep.scenario, ep.timing, sensing)
+                             ep.scenario, ep.timing, sensing, lg.u_cmd, lg.dead)
 
 
 

@@ -118,23 +118,34 @@ class TrajectoriesTask:
 
 
 def _trajectory_table(p: Part, log, world, sl: slice) -> pa.Table:
+    """The wide per-step table of a part's runs; its state, command, proprioception and
+    sensing columns are named by the plant's layout (the unicycle's: x_m, y_m, theta_rad,
+    v_cmd, omega_cmd, v_odo, omega_odo, r{i}_m, b{i}_rad, m{i})."""
     n = p.n
     T = log.u_cmd.shape[1]
-    K = log.z.shape[2]
+    plant = p.unit.episode.scenario.plant
+    lay = plant.layout
+    K = p.unit.episode.scenario.K
     cols: dict[str, Any] = {
         "condition": np.repeat(np.array([p.unit.condition.name] * n, dtype=object), T),
         "seed": np.repeat(np.array(p.seeds, dtype=np.int64), T),
         "step": np.tile(np.arange(T), n),
     }
-    st, tg = log.states[sl, :T].reshape(-1, 3), log.target[sl].reshape(-1, 3)
-    cols |= {"x_m": st[:, 0], "y_m": st[:, 1], "theta_rad": st[:, 2],
-             "x_true_m": tg[:, 0], "y_true_m": tg[:, 1], "theta_true_rad": tg[:, 2]}
-    uc, uo = log.u_cmd[sl].reshape(-1, 2), log.u_odo[sl].reshape(-1, 2)
-    cols |= {"v_cmd": uc[:, 0], "omega_cmd": uc[:, 1], "v_odo": uo[:, 0], "omega_odo": uo[:, 1]}
+    nx = lay.n_state
+    st, tg = log.states[sl, :T].reshape(-1, nx), log.target[sl].reshape(-1, nx)
+    cols |= {c: st[:, i] for i, c in enumerate(lay.state_columns())}
+    cols |= {c: tg[:, i] for i, c in enumerate(lay.state_columns("_true"))}
+    uc = log.u_cmd[sl].reshape(-1, lay.n_control)
+    uo = log.u_odo[sl].reshape(-1, lay.n_proprio)
+    cols |= {c: uc[:, i] for i, c in enumerate(lay.control_columns())}
+    cols |= {c: uo[:, i] for i, c in enumerate(lay.proprio_columns())}
     cols["outage"] = log.outage[sl].reshape(-1)
-    z, m = log.z[sl].reshape(-1, K, 2), log.mask[sl].reshape(-1, K)
-    for i in range(K):
-        cols[f"r{i}_m"], cols[f"b{i}_rad"], cols[f"m{i}"] = z[:, i, 0], z[:, i, 1], m[:, i]
+    if plant.can_crash:
+        cols["dead"] = log.dead[sl].reshape(-1)
+    C = log.z.shape[2]
+    z, m = log.z[sl].reshape(-1, C, 2), log.mask[sl].reshape(-1, C)
+    for i, (c0, c1, cm) in enumerate(lay.channel_columns(K)):
+        cols[c0], cols[c1], cols[cm] = z[:, i, 0], z[:, i, 1], m[:, i]
     for name, v in world.path.items():
         cols[f"path_{name}"] = np.repeat(v[sl], T)
     cols["speed_mps"] = np.repeat(world.v_cmd[sl], T)
@@ -147,25 +158,31 @@ class LogArrays:
 
     conditions: list[Condition]  # per run
     seeds: np.ndarray  # (B,)
-    pose0: np.ndarray  # (B, 3) true start pose
-    states: np.ndarray  # (B, T, 3) s_k
-    target: np.ndarray  # (B, T, 3)
-    u_cmd: np.ndarray  # (B, T, 2)
-    u_odo: np.ndarray  # (B, T, 2)
-    z: np.ndarray  # (B, T, K, 2)
-    mask: np.ndarray  # (B, T, K)
+    pose0: np.ndarray  # (B, n) true start state
+    states: np.ndarray  # (B, T, n) s_k
+    target: np.ndarray  # (B, T, n)
+    u_cmd: np.ndarray  # (B, T, u)
+    u_odo: np.ndarray  # (B, T, p)
+    z: np.ndarray  # (B, T, C, 2)
+    mask: np.ndarray  # (B, T, C)
     outage: np.ndarray  # (B, T)
     path: dict[str, np.ndarray]  # the runs' path parameters, each (B,)
     speed: np.ndarray  # (B,)
     scenario: Any = None  # the scenario of the logs (wmbench.scenario.Scenario)
+    dead: np.ndarray | None = None  # (B, T) the plant had crashed (plants that can crash)
 
     def context(self) -> ObserverContext:
         from wmbench.observers.protocol import ObserverContext
 
         sc = self.scenario
-        return ObserverContext(**{k: np.array([getattr(c, k) for c in self.conditions])
-                                  for k in ("sig_v", "sig_w", "sig_r", "sig_b")},
-                               landmarks=sc.landmark_xy, dt=sc.dt)
+        plant = sc.plant
+        if plant.kind == "unicycle":
+            return ObserverContext(**{k: np.array([getattr(c, k) for c in self.conditions])
+                                      for k in ("sig_v", "sig_w", "sig_r", "sig_b")},
+                                   landmarks=sc.landmark_xy, dt=sc.dt)
+        params = {k: np.array([getattr(c, k) for c in self.conditions])
+                  for k in plant.axes.told}
+        return ObserverContext.from_params(params, sc.landmark_xy, sc.dt, plant)
 
 
 class TrajectoryTables:
@@ -229,36 +246,41 @@ def load_logs(store, parts: Sequence[Part]) -> LogArrays:
             raise WmbenchError(f"artifact trajectories/{u.key} is corrupted (rows "
                                f"{t.num_rows} != {n * T}); rerun with --force")
         pieces.append((p, t.slice(p.lo * T, p.n * T), T))
-    K = sum(1 for c in pieces[0][1].column_names if c.startswith("m") and c[1:].isdigit())
+    sc = parts[0].unit.episode.scenario
+    lay = sc.layout
+    K = lay.landmark_count(pieces[0][1].column_names)
+    chans = lay.channel_columns(K)
 
     def col(t, name, n, T):
         return t.column(name).to_numpy().reshape(n, T)
 
     conds, seeds = [], []
-    arrays: dict[str, list] = {k: [] for k in ("states", "target", "u_cmd", "u_odo", "z",
-                                                "mask", "outage", "speed")}
+    fields = ("states", "target", "u_cmd", "u_odo", "z", "mask", "outage", "speed")
+    arrays: dict[str, list] = {k: [] for k in (*fields, "dead")}
     path: dict[str, list] = {}
     for p, t, T in pieces:
         conds += [p.unit.condition] * p.n
         seeds.append(np.array(p.seeds, dtype=np.int64))
         c = functools.partial(col, t, n=p.n, T=T)
-        arrays["states"].append(np.stack([c("x_m"), c("y_m"), c("theta_rad")], -1))
-        arrays["target"].append(np.stack([c("x_true_m"), c("y_true_m"), c("theta_true_rad")], -1))
-        arrays["u_cmd"].append(np.stack([c("v_cmd"), c("omega_cmd")], -1))
-        arrays["u_odo"].append(np.stack([c("v_odo"), c("omega_odo")], -1))
-        arrays["z"].append(np.stack([np.stack([c(f"r{i}_m"), c(f"b{i}_rad")], -1)
-                                     for i in range(K)], 2))
-        arrays["mask"].append(np.stack([c(f"m{i}") for i in range(K)], -1).astype(bool))
+        arrays["states"].append(np.stack([c(q) for q in lay.state_columns()], -1))
+        arrays["target"].append(np.stack([c(q) for q in lay.state_columns("_true")], -1))
+        arrays["u_cmd"].append(np.stack([c(q) for q in lay.control_columns()], -1))
+        arrays["u_odo"].append(np.stack([c(q) for q in lay.proprio_columns()], -1))
+        arrays["z"].append(np.stack([np.stack([c(a), c(b)], -1) for a, b, _ in chans], 2))
+        arrays["mask"].append(np.stack([c(m) for _, _, m in chans], -1).astype(bool))
         arrays["outage"].append(c("outage").astype(bool))
         arrays["speed"].append(c("speed_mps")[:, 0])
+        if sc.plant.can_crash:
+            arrays["dead"].append(c("dead").astype(bool))
         for name in t.column_names:
             if name.startswith("path_"):
                 path.setdefault(name[5:], []).append(c(name)[:, 0])
-    cat = {k: np.concatenate(v) for k, v in arrays.items()}
+    cat = {k: np.concatenate(arrays[k]) for k in fields}
     return LogArrays(conditions=conds, seeds=np.concatenate(seeds),
                      pose0=cat["states"][:, 0].copy(), **cat,
                      path={k: np.concatenate(v) for k, v in path.items()},
-                     scenario=parts[0].unit.episode.scenario)
+                     scenario=sc,
+                     dead=np.concatenate(arrays["dead"]) if arrays["dead"] else None)
 
 
 def build(ctx: BuildContext, units: list[TrajectoriesUnit], size: Sizing) -> list:
