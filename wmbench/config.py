@@ -10,7 +10,6 @@ import dataclasses
 import functools
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -120,13 +119,9 @@ class Axis:
     unit: str = ""
     doc: str = ""
 
-    def why(self, v: Any) -> str | None:
-        """None if ``v`` is admissible, else what the value must be."""
+    def rule(self) -> str:
+        """What a value of this axis must be (``must be >= 0``, ``must be in (0, 2]``)."""
         lo, hi = self.lo, self.hi
-        ok = math.isfinite(v) and (lo is None or (v > lo if self.lo_open else v >= lo)) \
-            and (hi is None or (v < hi if self.hi_open else v <= hi))
-        if ok:
-            return None
         if lo is not None and hi is None:
             return f"must be {'>' if self.lo_open else '>='} {lo:g}"
         if self.integer and lo is not None and hi is not None:
@@ -136,6 +131,18 @@ class Axis:
         unit = f" {self.unit}" if self.unit and self.unit != "1" else ""
         return (f"must be in {'(' if self.lo_open or lo is None else '['}{a}, {b}"
                 f"{')' if self.hi_open or hi is None else ']'}{unit}")
+
+    def why(self, v: Any) -> str | None:
+        """None if ``v`` is admissible (a finite number, an integer for an integer axis,
+        within the range), else what the value must be."""
+        lo, hi = self.lo, self.hi
+        ok = not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v) \
+            and (not self.integer or float(v) == int(v)) \
+            and (lo is None or (v > lo if self.lo_open else v >= lo)) \
+            and (hi is None or (v < hi if self.hi_open else v <= hi))
+        if ok:
+            return None
+        return self.rule() + (" (an integer)" if self.integer else "")
 
 
 @dataclass(frozen=True)
@@ -171,7 +178,7 @@ UNICYCLE_AXES = AxisSet("unicycle", (
     Axis("sig_r", unit="m", doc="landmark range noise"),
     Axis("sig_b", unit="rad", doc="landmark bearing noise"),
     Axis("dropout_len", integer=True, doc="sensing outage length, steps"),
-    Axis("dropout_period", integer=True, doc="sensing outage period, steps"),
+    Axis("dropout_period", integer=True, lo=1, doc="sensing outage period, steps"),
     Axis("n_landmarks", integer=True, lo=0, hi=N_LANDMARKS_MAX, doc="active landmarks"),
     Axis("sensor_range", lo=0.0, lo_open=True, unit="m", doc="landmark sensing range"),
 ), told=("sig_v", "sig_w", "sig_r", "sig_b"))
@@ -192,6 +199,9 @@ class Condition:
 
     def __init__(self, name: str, axes: AxisSet | None = None, **values: Any) -> None:
         axes = axes or UNICYCLE_AXES
+        if not isinstance(name, str) or printable_name(name) != name:
+            raise WmbenchError(f"condition {name!r}: a name must be printable text "
+                               "(no control characters)")
         object.__setattr__(self, "name", name)
         object.__setattr__(self, "axes", axes)
         missing = [a for a in axes.names if a not in values]
@@ -202,16 +212,10 @@ class Condition:
             raise WmbenchError(f"condition {name!r}: lacks {', '.join(missing)}")
         object.__setattr__(self, "_values", tuple((a, values[a]) for a in axes.names))
         for a in axes.axes:
-            v = values[a.name]
-            why = a.why(v)
-            if why is not None:
-                raise WmbenchError(f"condition {name!r}: {a.name} {why}, got {v}")
+            check_param(a.name, values[a.name], f"condition {name!r}", axes)
         vals = dict(self._values)
-        if "dropout_len" in vals and "dropout_period" in vals and \
-                vals["dropout_period"] < vals["dropout_len"] + 1:
-            raise WmbenchError(
-                f"condition {name!r}: dropout_period must be >= dropout_len + 1 "
-                f"({vals['dropout_len'] + 1}), got {vals['dropout_period']}")
+        if "dropout_len" in vals and "dropout_period" in vals:
+            check_outage(vals["dropout_len"], vals["dropout_period"], f"condition {name!r}")
 
     def __getattr__(self, item: str) -> Any:
         for k, v in object.__getattribute__(self, "_values"):
@@ -273,6 +277,30 @@ class Condition:
 
 def _rebuild_condition(name: str, axes: AxisSet, values: dict[str, Any]) -> Condition:
     return Condition(name, axes, **values)
+
+
+# The one rule per condition axis (``Axis.why``), for a condition of the conditions file and
+# for each bound of a scenario's training-data randomization (wmbench.scenario): the same
+# field is accepted or refused the same way wherever it is written.
+def check_param(field: str, v: Any, where: str, axes: AxisSet | None = None) -> None:
+    """WmbenchError (``where: field must be ..., got v``) unless ``v`` is a valid value of
+    the condition axis ``field`` of ``axes`` (default the unicycle's): a finite number, an
+    integer for the integer ones, within the axis's range."""
+    why = (axes or UNICYCLE_AXES).by_name[field].why(v)
+    if why is not None:
+        raise WmbenchError(f"{where}: {field} {why}, got {v}")
+
+
+def check_outage(length: float, period: float, where: str) -> None:
+    """An outage of ``length`` steps fits its ``period`` (with a step to measure)."""
+    if period < length + 1:
+        raise WmbenchError(f"{where}: dropout_period must be >= dropout_len + 1 "
+                           f"({length + 1}), got {period}")
+
+
+def printable_name(text: str) -> str:
+    """``text`` without control characters (a name is shown on terminals)."""
+    return "".join(ch for ch in text if ch.isprintable())
 
 
 def _coerce(name: str, field: str, value: Any, axes: AxisSet | None = None) -> float | int:
@@ -353,16 +381,13 @@ def _canonical_sweep_name(item: str) -> str | None:
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
-    """Parse a TOML file; a missing, unreadable or malformed file is one WmbenchError."""
+    """Parse a TOML file; a missing, unreadable, malformed, oversized (over
+    ``wmbench.safeio.MAX_INPUT_BYTES``), too deeply nested or not regular file (a FIFO,
+    ``/dev/zero``) is one WmbenchError, raised before more than the cap is read."""
+    from wmbench.safeio import loads_toml, read_text
+
     path = Path(path)
-    try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise WmbenchError(f"{what} file not found: {path}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise WmbenchError(f"malformed TOML in {path}: {e}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise WmbenchError(f"cannot read {path}: {e}") from None
+    return loads_toml(read_text(path, f"{what} file"), path)
 
 
 def load_conditions(path: str | Path | None = None, axes: AxisSet | None = None

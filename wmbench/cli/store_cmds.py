@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -22,6 +21,7 @@ from wmbench.cli.common import (
     emit_records_csv,
     fmt,
     get_store,
+    machine_out,
     one_output,
     opts,
     stderr,
@@ -195,9 +195,12 @@ def _still_bad(store, p) -> bool:
 
     if not KEY_RE.fullmatch(p.key):
         return True
-    r = store.ref(p.kind, p.key)
-    if r.path.is_file() and r.manifest_path.is_file():
-        return store.verify(p.kind, p.key) is not None
+    if store.exists(p.kind, p.key):
+        try:  # every byte read again (the journal is no reason to trust it here)
+            store.check(p.kind, p.key)
+        except WmbenchError:
+            return True
+        return False
     return True
 
 
@@ -222,7 +225,12 @@ def verify_artifacts(
 
     one_output(json=json, csv=csv)
     store = get_store()
-    removed = store.clean_temp()
+    if repair:
+        store.require_store()
+    try:
+        removed = store.clean_temp()
+    except WmbenchError:  # not a store (store.require_store): nothing of it is touched
+        removed = []
     scan = store.scan(kind)
     problems = scan.problems
     moved: list[Path] = []
@@ -339,6 +347,7 @@ def rm_artifacts(
             raise WmbenchError(f"bad artifact key {k!r}: keys are 20 hex digits (a unique "
                                "prefix works)")
     store = get_store()
+    store.require_store()  # --store . in a project folder removes nothing of the user's
     scan = store.scan(verify=False)  # every kind: a selected unit's companions go with it
     doomed = select(scan, kinds, keys, _split(observer), _split(condition), kind_info())
     extra = {}
@@ -349,11 +358,7 @@ def rm_artifacts(
         extra = {("temp_would_remove" if dry_run else "temp_removed"): [str(f) for f in temp]}
     _remove(store, doomed, dry_run, json, extra, as_csv=csv)
     if everything and not dry_run:
-        for d in store._kind_dirs():
-            try:
-                d.rmdir()  # only when empty
-            except OSError:
-                pass
+        store.remove_empty_kind_dirs()  # known kinds only: never the user's own folders
 
 
 @artifacts_app.command("gc")
@@ -395,6 +400,7 @@ def gc_artifacts(
                            "--old-versions, --unreferenced --study FILE")
     n_seeds = seed_count(seeds) if seeds is not None else None
     store = get_store()
+    store.require_store()
     temp_files: list[Path] = []
     if temp:
         temp_files = store.stale_temp(max_age) if dry_run else store.clean_temp(max_age)
@@ -472,11 +478,12 @@ def register(app: typer.Typer) -> None:
         if query is not None and file is not None:
             raise WmbenchError("give the SQL either as an argument or with --file, not both")
         if file is not None:
-            try:
-                query = sys.stdin.read() if str(file) == "-" else file.read_text()
-            except (OSError, UnicodeDecodeError) as e:
-                raise WmbenchError(f"cannot read {file}: {getattr(e, 'strerror', None) or e}"
-                                   ) from None
+            from wmbench.safeio import read_stdin, read_text
+
+            try:  # a regular file of at most 16 MiB (never /dev/zero, never a FIFO)
+                query = read_stdin("SQL") if str(file) == "-" else read_text(file, "SQL file")
+            except WmbenchError as e:
+                raise WmbenchError(f"cannot read --file: {e}") from None
         if not query.strip():
             raise WmbenchError("the SQL is empty")
         res = run_query(get_store(), query, unsafe=unsafe, on_problem=warn_problem)
@@ -485,8 +492,9 @@ def register(app: typer.Typer) -> None:
         if csv:
             import pyarrow.csv as pacsv
 
-            sys.stdout.flush()
-            pacsv.write_csv(_csv_table(res), sys.stdout.buffer)
+            out = machine_out()
+            out.flush()
+            pacsv.write_csv(_csv_table(res), out.buffer)
             return
         from rich.table import Table
         from rich.text import Text

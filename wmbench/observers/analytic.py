@@ -99,3 +99,10 @@ class EKF:
             return self._impl.step(state, u_odo, z, mask)
         state = self.update(self.predict(state, u_odo), z, mask)
         return state, state["pose"]
+
+    def step_nis(self, state, u_odo, z, mask):
+        """``step`` and, per run, the NIS of its measurements (B,) with its degrees of
+        freedom (B,): 2 per observed landmark (0 and NIS 0 without any)."""
+        nis = np.zeros(state["pose"].shape[0])
+        state = self.update(self.predict(state, u_odo), z, mask, nis)
+        return state, state["pose"], nis, 2 * np.count_nonzero(mask, axis=1)

@@ -9,7 +9,8 @@ from wmbench.observers.protocol import State
 from wmbench.sim.geometry import wrap
 
 
-def range_bearing_update(state: State, z: np.ndarray, mask: np.ndarray) -> State:
+def range_bearing_update(state: State, z: np.ndarray, mask: np.ndarray,
+                         nis: np.ndarray | None = None) -> State:
     """One sequential range-bearing update per observed landmark, in landmark order.
 
     Closed-form 2 x 2 innovation inverse; only the runs that observe a landmark are
@@ -21,6 +22,9 @@ def range_bearing_update(state: State, z: np.ndarray, mask: np.ndarray) -> State
     Inside, the batch axis is last (pose X (3, B'), covariance M (3, 3, B')), so
     P H^T, the gain and the covariance update are one operation per quantity; each
     entry keeps its operation order, so the numbers do not depend on the batch.
+    ``nis`` (B,), when given, gets each run's normalized innovation squared added (the
+    sum over its sequential updates: the NIS of all its measurements at once); the
+    update's numbers are the same with or without it.
     """
     count = np.count_nonzero(mask, axis=1)
     n_max = int(count.max(initial=0))
@@ -63,6 +67,8 @@ def range_bearing_update(state: State, z: np.ndarray, mask: np.ndarray) -> State
         K0, K1 = C * i00 + D * i01, C * i01 + D * i11  # (3, n) gain columns
         e0 = zr[sl] - r
         e1 = wrap(zb[sl] - (np.arctan2(dy, dx) - x[2]))
+        if nis is not None:
+            nis[order[:n]] += e0 * (i00 * e0 + i01 * e1) + e1 * (i01 * e0 + i11 * e1)
         x += K0 * e0 + K1 * e1
         x[2] = wrap(x[2])
         # P - K (P H^T)^T: entry (a, b) is p_ab - (k_a0 c_b + k_a1 d_b); the lower

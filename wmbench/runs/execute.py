@@ -31,9 +31,17 @@ from wmbench.runs.base import Output, combine, unit_size
 from wmbench.runs.kinds import KINDS, needs_torch
 from wmbench.runs.plan import Plan, missing_inputs, plan
 from wmbench.runs.tasks import build_tasks
-from wmbench.runs.worker import SINGLE_THREAD, Failure, run_task, task_failure, warm
+from wmbench.runs.worker import (
+    SINGLE_THREAD,
+    Failure,
+    run_task,
+    task_failure,
+    warm,
+    watch_parent,
+)
 
 DEFAULT_BUDGET = 1 << 30  # bytes of working memory a task may hold (--max-memory)
+MAX_JOBS = 4096  # --jobs beyond this is a typo (the count is capped at the cores anyway)
 
 
 class SerialExecutor:
@@ -92,7 +100,7 @@ class PoolExecutor:
     name = "jobs"
 
     def __init__(self, workers: int):
-        self.workers = max(1, int(workers) or (os.cpu_count() or 1))
+        self.workers = worker_count(workers)
         self._pool = None
         self._finalizer = None
 
@@ -108,8 +116,11 @@ class PoolExecutor:
 
         if self._pool is None:
             with _environ(SINGLE_THREAD):  # inherited by the workers spawned inside
+                # each worker exits when this process is gone (killed, SIGTERM'd): none is
+                # left behind holding memory, nor the resource tracker they keep alive
                 pool = ProcessPoolExecutor(max_workers=self.workers,
-                                           mp_context=mp.get_context("spawn"))
+                                           mp_context=mp.get_context("spawn"),
+                                           initializer=watch_parent, initargs=(os.getpid(),))
                 for _ in range(self.workers):  # workers are spawned on demand: one each
                     pool.submit(warm, torch)
             self._pool = pool
@@ -158,7 +169,9 @@ class PoolExecutor:
                         failures.append(Failure(t, "a worker process died while it ran "
                                                    "(killed, or out of memory?)"))
                         continue
-                    except Exception as e:  # any error of a task is that task's
+                    except KeyboardInterrupt:
+                        raise
+                    except BaseException as e:  # any error of a task is that task's
                         failures.append(task_failure(t, e))
                         continue
                     done(t, outs)
@@ -171,17 +184,29 @@ class PoolExecutor:
         return failures
 
 
+def worker_count(jobs: int) -> int:
+    """Worker processes for ``--jobs N``: N, at most the cores (0 = every core). A negative
+    or non-integer N is one WmbenchError; more workers than cores only slow a CPU-bound
+    run down (and each holds its own interpreter: a process limit or the memory runs out
+    first), so N is capped at the cores (the CLI says so)."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or not 0 <= jobs <= MAX_JOBS:
+        shown = str(jobs) if len(str(jobs)) <= 24 else str(jobs)[:21] + "..."
+        raise WmbenchError(f"--jobs must be a whole number in 0..{MAX_JOBS} (0 = every "
+                           f"core), got {shown}")
+    cores = os.cpu_count() or 1
+    return cores if jobs == 0 else min(jobs, cores)
+
+
 def make_executor(jobs: int | None = None, scheduler: str | None = None):
     """The executor the global options ask for (serial by default)."""
     if scheduler:
         from wmbench.runs.dask_executor import DaskExecutor
 
         return DaskExecutor(scheduler)
-    if jobs is None or jobs == 1:
+    if jobs is None:
         return SerialExecutor()
-    if jobs < 0:
-        raise WmbenchError(f"--jobs must be >= 0 (0 = every core), got {jobs}")
-    return PoolExecutor(jobs)
+    n = worker_count(jobs)
+    return SerialExecutor() if n == 1 else PoolExecutor(n)
 
 
 @dataclass
@@ -264,6 +289,18 @@ def execute(store, targets: Sequence, *, force: bool = False,
     return run
 
 
+def _world_of(unit) -> tuple[dict[str, float], Any, float, Any]:
+    """(nominal sigmas, landmark map, dt, plant) an observer of ``unit`` runs with: the
+    unit's own (``observer_world()``: a log's, the unicycle's layout, plant None), else its
+    condition's and scenario's."""
+    own = getattr(unit, "observer_world", None)
+    if own is not None:
+        return (*own(), None)
+    c, sc = unit.condition, unit.episode.scenario
+    return ({k: float(getattr(c, k)) for k in sc.plant.axes.told}, sc.landmark_xy, sc.dt,
+            sc.plant)
+
+
 def preflight(store, units: Sequence) -> None:
     """Build every observer a plan will run and check its first init/step on a tiny batch.
 
@@ -283,21 +320,24 @@ def preflight(store, units: Sequence) -> None:
         if spec is None or spec.id in seen:
             continue
         seen.add(spec.id)
-        c, sc = u.condition, u.episode.scenario
-        check_supports(spec, sc)
+        sigmas, landmarks, dt, plant = _world_of(u)
+        if plant is not None:
+            check_supports(spec, u.episode.scenario)
         obs = guard(spec.make(_params(store, spec)), spec.name)
         B = 2
-        plant, lay = sc.plant, sc.layout
-        ctx = ObserverContext.from_params({k: np.full(B, float(getattr(c, k)))
-                                           for k in plant.axes.told}, sc.landmark_xy, sc.dt,
-                                          plant)
+        if plant is None:  # a user's log: the unicycle's layout
+            from wmbench.sim.plants import UNICYCLE as plant
+        lay = plant.layout
+        ctx = ObserverContext.from_params({k: np.full(B, float(v)) for k, v in sigmas.items()},
+                                          landmarks, dt, plant)
         pose0 = np.zeros((B, lay.n_state))
         pose0[1, :3] = (1.0, -0.5, 0.5)
         state = obs.init(pose0, ctx)
-        C = lay.n_channels(sc.K)
+        K = landmarks.shape[0]
+        C = lay.n_channels(K)
         z, mask = np.zeros((B, C, 2)), np.zeros((B, C), dtype=bool)
         d = ctx.landmarks[0] - np.array([0.0, 0.0])
-        j = C - sc.K  # the first landmark's channel
+        j = C - K  # the first landmark's channel
         z[0, j] = (np.hypot(*d), np.arctan2(d[1], d[0]))
         mask[0, j] = True
         u_odo = np.tile(np.array([[1.0, 0.1, 0.0], [0.8, -0.2, 0.0]]), (1, 2))[:, :lay.n_proprio]
