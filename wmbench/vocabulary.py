@@ -12,7 +12,7 @@ from __future__ import annotations
 TIMINGS = ("paper", "causal")
 
 # The robots a scenario's [plant] table may name (wmbench.sim.plants), the default first.
-PLANTS = ("unicycle",)
+PLANTS = ("unicycle", "bicycle")
 
 # Controllers a scenario or --controller may name (wmbench.sim.controllers and each
 # plant's own).

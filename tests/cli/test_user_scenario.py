@@ -103,6 +103,6 @@ def test_a_defective_waypoints_csv_is_one_error_line(tmp_path, user_dir, csv, ma
 
 def test_unknown_scenario_name_and_missing_file(tmp_path):
     line = one_error_line(wm(tmp_path, "closedloop", "--scenario", "moon", "--seeds", "1"))
-    assert "unknown scenario 'moon'; known: closed-lap, figure8-fast, paper" in line
+    assert "unknown scenario 'moon'; known: car, closed-lap, figure8-fast, paper" in line
     line = one_error_line(wm(tmp_path, "simulate", "--scenario", str(tmp_path / "no.toml")))
     assert "scenario file not found" in line

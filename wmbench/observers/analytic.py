@@ -20,6 +20,10 @@ P0 = np.diag([0.05, 0.05, 0.02])
 
 def plant_observer(kind: str, which: str):
     """The DR (``which="dr"``) or EKF of a plant other than the unicycle (None for it)."""
+    if kind == "bicycle":
+        from wmbench.observers.bicycle import BicycleDR, BicycleEKF
+
+        return BicycleDR() if which == "dr" else BicycleEKF()
     return None
 
 
@@ -103,6 +107,8 @@ class EKF:
     def step_nis(self, state, u_odo, z, mask):
         """``step`` and, per run, the NIS of its measurements (B,) with its degrees of
         freedom (B,): 2 per observed landmark (0 and NIS 0 without any)."""
+        if getattr(self, "_impl", None) is not None:
+            return self._impl.step_nis(state, u_odo, z, mask)
         nis = np.zeros(state["pose"].shape[0])
         state = self.update(self.predict(state, u_odo), z, mask, nis)
         return state, state["pose"], nis, 2 * np.count_nonzero(mask, axis=1)

@@ -171,10 +171,11 @@ def errorshape_steps_columns(kind: str = "unicycle") -> dict[str, pa.DataType]:
 
 def dataset_columns(kind: str = "unicycle") -> dict[str, pa.DataType]:
     from wmbench.sim.plants import axes
+    from wmbench.vocabulary import ANCHORS
 
     lay = _layout(kind)
     names = [*lay.state_columns("_true"), *lay.proprio_columns(),
-             *[f"{a}_{c}" for a in ("dr", "ekf") for c in lay.state_columns()],
+             *[f"{a}_{c}" for a in ANCHORS for c in lay.state_columns()],
              *[f"ekf_{q.cov}" for q in lay.state], *lay.state_columns("0"),
              *axes(lay.id).names]
     return {"traj": I64, "step": I64, **_cols(" ".join(names), F64), "extra_outage": B,
