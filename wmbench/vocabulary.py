@@ -12,11 +12,11 @@ from __future__ import annotations
 TIMINGS = ("paper", "causal")
 
 # The robots a scenario's [plant] table may name (wmbench.sim.plants), the default first.
-PLANTS = ("unicycle", "bicycle")
+PLANTS = ("unicycle", "bicycle", "quadrotor2d")
 
 # Controllers a scenario or --controller may name (wmbench.sim.controllers and each
 # plant's own).
-CONTROLLERS = ("pure_pursuit", "pure_pursuit_time", "kanayama", "stanley")
+CONTROLLERS = ("pure_pursuit", "pure_pursuit_time", "kanayama", "stanley", "cascade")
 # The controller of policy-coupled rollouts (its reference point advances with time).
 POLICY_CONTROLLER = "pure_pursuit_time"
 # How a time-parameterized controller's reference point advances: at the commanded speed

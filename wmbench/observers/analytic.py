@@ -24,6 +24,10 @@ def plant_observer(kind: str, which: str):
         from wmbench.observers.bicycle import BicycleDR, BicycleEKF
 
         return BicycleDR() if which == "dr" else BicycleEKF()
+    if kind == "quadrotor2d":
+        from wmbench.observers.quadrotor2d import QuadrotorDR, QuadrotorEKF
+
+        return QuadrotorDR() if which == "dr" else QuadrotorEKF()
     return None
 
 

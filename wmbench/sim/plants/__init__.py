@@ -12,7 +12,7 @@ from typing import Any
 
 from wmbench.config import AxisSet
 from wmbench.errors import WmbenchError
-from wmbench.sim.plants import bicycle, unicycle
+from wmbench.sim.plants import bicycle, quadrotor2d, unicycle
 from wmbench.sim.plants.base import Layout, Plant, Quantity
 from wmbench.vocabulary import PLANTS
 
@@ -25,10 +25,12 @@ _MAKERS: dict[str, Callable[..., Plant]] = {
     "unicycle": lambda params, limits, where, pair, dt: unicycle.make(params, limits, where,
                                                                       pair),
     "bicycle": bicycle.make,
+    "quadrotor2d": quadrotor2d.make,
 }
 _LAYOUTS: dict[str, tuple[Layout, AxisSet]] = {
     unicycle.LAYOUT.id: (unicycle.LAYOUT, UNICYCLE.axes),
     bicycle.LAYOUT.id: (bicycle.LAYOUT, bicycle.AXES),
+    quadrotor2d.LAYOUT.id: (quadrotor2d.LAYOUT, quadrotor2d.AXES),
 }
 assert tuple(_MAKERS) == PLANTS
 
