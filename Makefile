@@ -5,7 +5,7 @@ WM       = $(VENV)/bin/wmbench
 STAMP    = $(VENV)/.installed-stamp
 DEMO_SEEDS ?= 10
 
-.PHONY: install test lint demo bench clean-store paper models eval rank report generalization
+.PHONY: install test lint demo bench clean-store paper models eval rank report generalization platforms
 
 STUDY   ?= configs/paper.toml
 # SEEDS from the environment overrides the paper design's seeds (SEEDS=50 make paper);
@@ -54,3 +54,9 @@ paper models eval rank report: install
 generalization: install
 	$(WM) --jobs $(JOBS) study run configs/generalization.toml
 	$(WM) --jobs $(JOBS) report --study configs/generalization.toml --out report/generalization
+
+# The paper's selection question on three robots: the unicycle, the car, the planar
+# quadrotor (configs/platforms.toml; docs/platforms.md).
+platforms: install
+	$(WM) --jobs $(JOBS) study run configs/platforms.toml
+	$(WM) --jobs $(JOBS) report --study configs/platforms.toml --out report/platforms

@@ -167,7 +167,8 @@ class ScenarioContext:
     def conds(self) -> list[Condition]:
         from wmbench.config import load_conditions
 
-        return load_conditions().resolve(self.g.conditions)
+        # the scenario's plant reads its own conditions file (the unicycle's: conditions.toml)
+        return load_conditions(axes=self.scenario.axes).resolve(self.g.conditions)
 
     def units(self, stage: str) -> list:
         """The target units of one stage (models, eval, proxies) in this scenario."""
