@@ -541,7 +541,7 @@ def export(observers: str | Sequence[str], conds: str | Sequence[str],
     st = open_store(store)
     episode = episode or Episode()
     specs = registry.resolve(observers, episode.scenario)
-    cs, seed_set = conditions(conds, conditions_file), seeds_of(seeds)
+    cs, seed_set = conditions(conds, conditions_file, episode.scenario), seeds_of(seeds)
     how = _how(st, executor, reporter, budget)
     tracks: list = []
     replays = requests.replays(specs, cs, seed_set, episode)

@@ -165,7 +165,7 @@ def rank_scatter(metrics: str | Sequence[str], target: str = "closedloop_ct",
     ep = episode or Episode()
     st = api.open_store(store)
     specs = registry.resolve(observers, ep.scenario)
-    conds = api.conditions(conditions, conditions_file)
+    conds = api.conditions(conditions, conditions_file, ep.scenario)
     seed_set = api.seeds_of(seeds)
     if seed_set != tuple(range(len(seed_set))):
         raise WmbenchError("rank scores need the seeds 0..N-1 (--seeds N)")

@@ -249,3 +249,22 @@ def test_an_observer_that_does_not_support_the_plant_is_one_clear_error():
     spec = registry.resolve(name, load_scenario("paper"))[0]  # the unicycle: fine
     with pytest.raises(WmbenchError, match="does not support the bicycle plant"):
         registry.check_supports(spec, load_scenario("car"))
+
+
+def test_export_writes_the_quadrotors_planar_pose(tmp_path):
+    from typer.testing import CliRunner
+
+    from wmbench.cli import app
+
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["--store", str(tmp_path / "s"), "export", "--scenario",
+                                 "quadrotor", "--out", str(out), "-o", "ekf", "--seeds", "1",
+                                 "--protocol", "closedloop", "--format", "tidy"])
+    assert r.exit_code == 0, r.output
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(out / "tracks.parquet")
+    assert t.num_rows == SC.steps
+    # the pose files' (x, y, theta) are the quadrotor's (x, z, pitch): z about the altitude
+    z = t.column("y_true_m").to_pylist()
+    assert 0.5 < min(z) < 1.5 < max(z) < 2.5

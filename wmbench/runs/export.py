@@ -51,10 +51,14 @@ def _safe(s: str) -> str:
     return "".join(c if c.isalnum() or c in "._=-" else "-" for c in str(s))
 
 
-def _pose(t: pa.Table, prefix: str) -> np.ndarray:
-    return np.column_stack([t.column(f"x_{prefix}m").to_numpy(),
-                            t.column(f"y_{prefix}m").to_numpy(),
-                            t.column(f"theta_{prefix}rad").to_numpy()])
+def _pose(t: pa.Table, prefix: str, layout=None) -> np.ndarray:
+    """(N, 3) the planar pose of a per-step table: the plant's first three state columns
+    (the unicycle's and the car's x, y, theta; the quadrotor's x, z, pitch)."""
+    if layout is None:
+        names = [f"x_{prefix}m", f"y_{prefix}m", f"theta_{prefix}rad"]
+    else:
+        names = layout.state_columns("_" + prefix.rstrip("_"))[:3]
+    return np.column_stack([t.column(n).to_numpy() for n in names])
 
 
 def _runs(t: pa.Table) -> list[tuple[int, np.ndarray]]:
@@ -72,14 +76,14 @@ def replay_tracks(store, units: Sequence) -> list[Track]:
     """Replay units (with their trajectories in the store) as tracks."""
     out = []
     for u in units:
-        dt = u.episode.scenario.dt
+        dt, lay = u.episode.scenario.dt, u.episode.scenario.layout
         est_t = store.read("replay_steps", u.key)
         log = store.read("trajectories", u.trajectories.key)
-        truth_by = {s: _pose(log.take(idx), "true_") for s, idx in _runs(log)}
+        truth_by = {s: _pose(log.take(idx), "true_", lay) for s, idx in _runs(log)}
         for s, idx in _runs(est_t):
             steps = est_t.column("step").to_numpy()[idx]
             out.append(Track("replay", u.observer.name, u.condition.name, s, steps * dt,
-                             truth_by[s][steps], _pose(est_t.take(idx), "est_"), steps))
+                             truth_by[s][steps], _pose(est_t.take(idx), "est_", lay), steps))
     return out
 
 
@@ -87,13 +91,13 @@ def closedloop_tracks(store, units: Sequence) -> list[Track]:
     """Closed-loop units computed with their traces as tracks."""
     out = []
     for u in units:
-        dt = u.episode.scenario.dt
+        dt, lay = u.episode.scenario.dt, u.episode.scenario.layout
         t = store.read("closedloop_steps", u.key)
         for s, idx in _runs(t):
             rows = t.take(idx)
             steps = rows.column("step").to_numpy()
             out.append(Track("closedloop", u.observer.name, u.condition.name, s, steps * dt,
-                             _pose(rows, "true_"), _pose(rows, "est_"), steps))
+                             _pose(rows, "true_", lay), _pose(rows, "est_", lay), steps))
     return out
 
 
@@ -124,7 +128,7 @@ def rollout_tracks(store, units: Sequence, H: int, k: int | None, warmup: int = 
             for f, t0 in enumerate(err.forks):
                 steps = t0 + h
                 out.append(Track("rollout", u.observer.name, u.condition.name, int(seed),
-                                 steps * dt, err.truth[b, f], err.est[b, f], steps,
+                                 steps * dt, err.truth[b, f, :, :3], err.est[b, f, :, :3], steps,
                                  int(t0), label))
     return out
 
