@@ -363,9 +363,14 @@ class ConditionTable:
         axis = item.split("=")[0].strip()
         if canon is not None and axis not in self.axes.by_name:
             raise WmbenchError(f"unknown condition {item!r}: {self.axes.lacks(axis)}")
+        from wmbench.errors import did_you_mean
+
+        hint = did_you_mean(item, [*self.groups, *self.conditions])
+        sweeps = sorted({n.split("=")[0] for n in self.conditions if "=" in n})
         raise WmbenchError(
-            f"unknown condition or group {item!r}; known groups: {', '.join(self.groups)}; "
-            f"conditions: {', '.join(self.conditions)}"
+            f"unknown condition or group {item!r}{hint}; groups: {', '.join(self.groups)}; "
+            f"{len(self.conditions)} conditions in {self.source}"
+            + (f" (sweeps {', '.join(sweeps)}: NAME=VALUE)" if sweeps else "")
         )
 
 

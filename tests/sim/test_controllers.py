@@ -453,7 +453,8 @@ def test_batched_equals_one_run_at_a_time(name, params):
 
 
 def test_make_controller_names_and_params():
-    assert CONTROLLERS == ("pure_pursuit", "pure_pursuit_time", "kanayama", "stanley")
+    assert CONTROLLERS == ("pure_pursuit", "pure_pursuit_time", "kanayama", "stanley",
+                           "cascade")  # cascade: the quadrotor's (wmbench.sim.plants)
     path = lemniscate(np.array([3.0]), 50)
     v = np.array([1.0])
     kinds = {"pure_pursuit": PurePursuit, "pure_pursuit_time": TimeIndexedPurePursuit,
