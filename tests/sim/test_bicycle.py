@@ -251,3 +251,59 @@ def test_cli_bad_input_on_the_car_is_one_line_and_exit_2(args, msg, tmp_path):
     r = CliRunner().invoke(app, ["--store", str(tmp_path / "s"), *args])
     assert r.exit_code == 2, r.output
     assert msg in r.output and "Traceback" not in r.output
+
+
+def _gyro_car():
+    raw = _car_raw(**{"plant.proprio": "gyro"})
+    raw["scenario"]["name"] = "car-gyro"
+    r = raw["expert"]["randomization"]
+    r.pop("sig_delta"), r.pop("steer_offset")
+    r["sig_w"], r["gyro_bias"] = [0.02, 0.05], [-0.15, 0.15]
+    return parse_scenario(raw, "car-gyro.toml")
+
+
+def test_a_car_with_a_yaw_rate_gyro():
+    sc = _gyro_car()
+    car = sc.plant
+    assert car.gyro and sc.layout.proprio_columns() == ["v_odo", "omega_odo"]
+    assert sc.axes.conditions_file == "conditions_bicycle_gyro.toml"
+    conds = load_conditions(axes=sc.axes).resolve("nominal,compound")
+    world = draw_world(conds * 2, list(range(4)), "gyro", 120, True, sc)
+    log, _ = run_episodes(world, sc, "pure_pursuit", "paper")
+    # the gyro reads the yaw rate v tan(delta) / L plus its bias and noise
+    u = log.u_cmd
+    want = car.yaw_rate(u) + world.params["gyro_bias"][:, None] + \
+        world.params["sig_w"][:, None] * world.odo_noise[..., 1]
+    assert np.allclose(log.u_odo[..., 1], want)
+    ctx = ObserverContext.from_params(world.params, sc.landmark_xy, sc.dt, car)
+    from wmbench.protocols.replay import run_observer
+
+    dr, _ = run_observer(DeadReckoning(), log.states[:, 0], ctx, log.u_odo, log.z, log.mask)
+    s = arc_step(log.states[:, 0], log.u_odo[:, 0, 0], log.u_odo[:, 0, 1], sc.dt)
+    assert np.allclose(dr[:, 0], s)
+    ekf, _ = run_observer(EKF(), log.states[:, 0], ctx, log.u_odo, log.z, log.mask)
+    err = lambda e: np.linalg.norm(e[..., :2] - log.target[..., :2], axis=-1).mean()  # noqa
+    assert err(ekf) < 0.5 * err(dr)
+    for name in ("dr", "ekf"):
+        from wmbench.observers import registry
+
+        check_observer(registry.resolve(name, sc)[0].make(), scenario=sc)
+
+
+def test_the_gyro_cars_ekf_input_jacobian_matches_finite_differences():
+    sc = _gyro_car()
+    B = 5
+    rng = np.random.default_rng(1)
+    ctx = ObserverContext.from_params(
+        {"sig_v": np.full(B, 0.05), "sig_w": np.full(B, 0.02), "sig_r": np.full(B, 0.1),
+         "sig_b": np.full(B, 0.05)}, sc.landmark_xy, 0.02, sc.plant)
+    st = BicycleEKF().init(rng.normal(size=(B, 3)), ctx)
+    u = np.stack([rng.uniform(0.3, 2.0, B), rng.uniform(-2.0, 2.0, B)], -1)
+    _, _, G = BicycleEKF.jacobians(st, u)
+    eps = 1e-6
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = eps
+        fd = wrap(BicycleEKF.jacobians(st, u + e)[0] - BicycleEKF.jacobians(st, u - e)[0]) \
+            / (2 * eps)
+        assert np.allclose(G[:, :, j], fd, rtol=0, atol=1e-7)

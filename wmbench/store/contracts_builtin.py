@@ -116,11 +116,12 @@ def _per_run(man, lookup, *, kind: str, protocol: str, columns, steps: bool = Fa
 # The state, command and proprioception columns are the plant's (wmbench.sim.plants); a
 # config names its plant in its scenario's JSON (``plant.kind``; none: the unicycle).
 def _plant_of(scenario: Any) -> str:
-    """The plant kind of a scenario's JSON (a unicycle's names none)."""
+    """The plant layout of a scenario's JSON (its ``layout``, else its kind; a unicycle's
+    names none)."""
     if not isinstance(scenario, dict):
         raise ContractError("config has no scenario")
     plant = scenario.get("plant", {"kind": "unicycle"})
-    kind = plant.get("kind") if isinstance(plant, dict) else None
+    kind = plant.get("layout", plant.get("kind")) if isinstance(plant, dict) else None
     if not isinstance(kind, str):
         raise ContractError("config scenario.plant has no kind")
     return kind

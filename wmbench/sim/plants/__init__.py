@@ -30,6 +30,7 @@ _MAKERS: dict[str, Callable[..., Plant]] = {
 _LAYOUTS: dict[str, tuple[Layout, AxisSet]] = {
     unicycle.LAYOUT.id: (unicycle.LAYOUT, UNICYCLE.axes),
     bicycle.LAYOUT.id: (bicycle.LAYOUT, bicycle.AXES),
+    bicycle.LAYOUT_GYRO.id: (bicycle.LAYOUT_GYRO, bicycle.AXES_GYRO),
     quadrotor2d.LAYOUT.id: (quadrotor2d.LAYOUT, quadrotor2d.AXES),
 }
 assert tuple(_MAKERS) == PLANTS

@@ -13,7 +13,8 @@ moves at most ``max_steer_rate`` dt per step from the previous step's).
 
 Proprioception: a wheel-speed encoder (v scaled by ``speed_scale``, plus noise sig_v) and
 a steering-angle encoder (delta plus ``steer_offset``, plus noise sig_delta): the car's
-stand-ins for the unicycle's slip and gyro bias. Exteroception: range and bearing to the
+stand-ins for the unicycle's slip and gyro bias; or (``proprio = "gyro"``) the wheel-speed
+encoder and a yaw-rate gyro (the yaw rate plus ``gyro_bias``, plus noise sig_w). Exteroception: range and bearing to the
 landmarks of the map (wmbench.sim.sensing.sense). Controllers: pure pursuit (progress and
 time-indexed) and Stanley in their car forms (the steering angle is the command; Stanley
 measures its cross-track at the front axle).
@@ -44,6 +45,12 @@ LAYOUT = Layout(
     proprio=(Quantity("v", "m_s", feature="dv"), Quantity("delta", "rad", feature="dd")),
 )
 
+# the car with a yaw-rate gyro instead of the steering encoder ([plant] proprio = "gyro")
+LAYOUT_GYRO = Layout(
+    id="bicycle_gyro", state=LAYOUT.state, control=LAYOUT.control,
+    proprio=(Quantity("v", "m_s", feature="dv"), Quantity("omega", "rad_s", feature="dw")),
+)
+
 AXES = AxisSet("bicycle", (
     Axis("sig_v", unit="m/s", doc="wheel-speed encoder noise"),
     Axis("sig_delta", unit="rad", doc="steering-angle encoder noise"),
@@ -57,14 +64,24 @@ AXES = AxisSet("bicycle", (
     Axis("sensor_range", lo=0.0, lo_open=True, unit="m", doc="landmark sensing range"),
 ), told=("sig_v", "sig_delta", "sig_r", "sig_b"), conditions_file="conditions_bicycle.toml")
 
+AXES_GYRO = AxisSet("bicycle_gyro", (
+    Axis("sig_v", unit="m/s", doc="wheel-speed encoder noise"),
+    Axis("sig_w", unit="rad/s", doc="yaw-rate gyro noise"),
+    Axis("speed_scale", lo=0.0, hi=2.0, lo_open=True, doc="wheel-speed scale error"),
+    Axis("gyro_bias", lo=-3.0, hi=3.0, unit="rad/s", doc="yaw-rate gyro bias"),
+    *AXES.axes[4:],
+), told=("sig_v", "sig_w", "sig_r", "sig_b"), conditions_file="conditions_bicycle_gyro.toml")
+PROPRIO = ("encoders", "gyro")
+
 CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
     "pure_pursuit": {"lookahead": 0.8},
     "pure_pursuit_time": {"lookahead": 0.8, "timing": "path"},
     "stanley": {"gain": 2.0, "softening": 0.5, "window": 20},
 }
 PROPRIO_AXES = ("speed_scale", "sig_v", "steer_offset", "sig_delta")
+PROPRIO_AXES_GYRO = ("speed_scale", "sig_v", "gyro_bias", "sig_w")
 SENSING_AXES = ("sig_r", "sig_b", "sensor_range")
-PARAMS = ("wheelbase", "max_steer", "max_steer_rate", "speed")
+PARAMS = ("wheelbase", "max_steer", "max_steer_rate", "speed", "proprio")
 
 
 def arc_step(s: np.ndarray, v: np.ndarray, omega: np.ndarray, dt) -> np.ndarray:
@@ -92,18 +109,23 @@ class Bicycle(Plant):
     max_steer_rate: float = 3.0
     speed: tuple[float, float] = (0.0, 2.0)
     dt: float = 0.1
+    proprio: str = "encoders"  # or "gyro": a yaw-rate gyro instead of the steering encoder
+
+    @property
+    def gyro(self) -> bool:
+        return self.proprio == "gyro"
 
     @property
     def layout(self) -> Layout:
-        return LAYOUT
+        return LAYOUT_GYRO if self.gyro else LAYOUT
 
     @property
     def axes(self) -> AxisSet:
-        return AXES
+        return AXES_GYRO if self.gyro else AXES
 
     @property
     def proprio_axes(self) -> tuple[str, ...]:
-        return PROPRIO_AXES
+        return PROPRIO_AXES_GYRO if self.gyro else PROPRIO_AXES
 
     @property
     def sensing_axes(self) -> tuple[str, ...]:
@@ -112,7 +134,8 @@ class Bicycle(Plant):
     def to_json(self) -> dict[str, Any]:
         return {"kind": self.kind, "version": self.version, "wheelbase": self.wheelbase,
                 "max_steer": self.max_steer, "max_steer_rate": self.max_steer_rate,
-                "speed": list(self.speed)}
+                "speed": list(self.speed), "proprio": self.proprio,
+                "layout": self.layout.id}
 
     @property
     def min_radius(self) -> float:
@@ -148,6 +171,9 @@ class Bicycle(Plant):
     # -- sensing ----------------------------------------------------------------------
     def proprioception(self, x, u, dt, params, noise, dead=None):
         v = params["speed_scale"] * u[:, 0] + params["sig_v"] * noise[:, 0]
+        if self.gyro:
+            w = self.yaw_rate(u) + params["gyro_bias"] + params["sig_w"] * noise[:, 1]
+            return np.stack([v, w], axis=-1)
         d = u[:, 1] + params["steer_offset"] + params["sig_delta"] * noise[:, 1]
         return np.stack([v, d], axis=-1)
 
@@ -282,4 +308,7 @@ def make(params: dict[str, Any], limits: dict[str, Any], where: str, pair, dt: f
     speed = pair(f"{w}: speed", params.get("speed", list(d.speed)), 0.0)
     if speed[1] <= 0:
         raise WmbenchError(f"{w}: speed must allow driving forward, got {list(speed)}")
-    return Bicycle(L, steer, rate, (float(speed[0]), float(speed[1])), float(dt))
+    proprio = params.get("proprio", d.proprio)
+    if proprio not in PROPRIO:
+        raise WmbenchError(f"{w}: proprio must be one of {', '.join(PROPRIO)}, got {proprio!r}")
+    return Bicycle(L, steer, rate, (float(speed[0]), float(speed[1])), float(dt), proprio)
