@@ -10,6 +10,7 @@ import typer
 from wmbench.cli.common import (
     Csv,
     Json,
+    Scenario,
     cli_command,
     complete_observers,
     emit_json,
@@ -24,10 +25,12 @@ from wmbench.cli.common import (
 def check(observers: Annotated[list[str], typer.Argument(
         help="Observer names, groups or module:Class(key=value): comma-separated, or as "
         "several arguments.", autocompletion=complete_observers)],
-        json: Json = False, csv: Csv = False) -> None:
+        scenario: Scenario = None, json: Json = False, csv: Csv = False) -> None:
     """Run the conformance checks on observers (shapes, finiteness, no mutation of the state,
-    u_odo, z or mask, determinism, batch invariance, forks). Exit code 1 when a check fails;
-    a check that could not run because an earlier one failed is shown as skipped."""
+    u_odo, z or mask, determinism, batch invariance, forks) in a scenario's world and plant
+    (default: paper). Exit code 1 when a check fails; a check that could not run because an
+    earlier one failed is shown as skipped."""
+    from wmbench import api
     from wmbench.observers import registry
     from wmbench.observers.testing import run_checks
     from wmbench.runs.kinds.learned import CheckpointUnit
@@ -36,7 +39,8 @@ def check(observers: Annotated[list[str], typer.Argument(
     one_output(json=json, csv=csv)
     store = get_store()
     out = {}
-    for spec in registry.resolve(",".join(observers)):
+    sc = api.load(scenario)
+    for spec in registry.resolve(",".join(observers), sc):
         params = None
         if spec.model is not None:
             ck = CheckpointUnit(spec.model)
@@ -45,7 +49,7 @@ def check(observers: Annotated[list[str], typer.Argument(
 
                 raise WmbenchError(f"no checkpoint for {spec.name}; run `{ck.command()}` first")
             params = _params(store, spec)
-        out[spec.name] = run_checks(spec.make(params))
+        out[spec.name] = run_checks(spec.make(params), scenario=sc)
     failed = any(r.status == "FAIL" for rs in out.values() for r in rs)
     if json:  # keyed by observer name: no "store" key mixed in
         emit_json({name: [{"check": r.name, "ok": r.ok, "status": r.status,
