@@ -7,7 +7,7 @@ thin layer over these functions; a notebook can use them directly::
 
     from wmbench import api
     res = api.closedloop("dr,ekf", "nominal", seeds=10)
-    res.summary.to_pandas()
+    res.summary.to_pylist()
 
 Every function takes ``store`` (a path or Store; default ``$WMBENCH_STORE`` or
 ``./artifacts``), ``force``, ``dry_run`` (returns the plan, computes nothing),
