@@ -33,6 +33,7 @@ from wmbench.runs.execute import DEFAULT_BUDGET, Run, execute
 from wmbench.runs.kinds import computable_for
 from wmbench.runs.plan import Plan, bind_all, plan
 from wmbench.store import Store
+from wmbench.store.diff import StoreDiff
 
 
 @dataclass
@@ -704,3 +705,17 @@ def report(path: str | Path | None = None, designs: Sequence[str] | None = None,
         return build_generalization(st, load_generalization(path))
     s = load_study(path)
     return build(st, s, _designs(s, designs), seeds, threads=threads)
+
+
+def diff(store_a: str | Path, store_b: str | Path, *, tolerance: float = 0.0
+         ) -> StoreDiff:
+    """What differs between two stores (``wmbench diff``): artifacts in one and not the
+    other (kind, key), and for units in both whose bytes differ, the summary numbers that
+    changed by more than ``tolerance`` (``wmbench.store.diff``). Reads both stores through
+    their verified reads; writes nothing. A missing store or a folder that is not a store
+    is a WmbenchError."""
+    from wmbench.store import diff as store_diff
+
+    a = store_diff.open_store(store_a, "STORE_A")
+    b = store_diff.open_store(store_b, "STORE_B")
+    return store_diff.diff(a, b, tolerance)

@@ -13,6 +13,7 @@ from wmbench import environment
 from wmbench.cli import (
     check_cmds,
     compare_cmds,
+    diff_cmds,
     errorshape_cmds,
     eval_cmds,
     export_cmds,
@@ -122,7 +123,7 @@ def _global(
 
 for _mod in (eval_cmds, rollout_cmds, store_cmds, train_cmds, errorshape_cmds, rank_cmds,
              proxies_cmds, compare_cmds, study_cmds, check_cmds, scenario_cmds, plot_cmds,
-             export_cmds):
+             export_cmds, diff_cmds):
     _mod.register(app)
 
 

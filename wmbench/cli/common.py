@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import typer
 
+from wmbench.cli.fit import Column, print_fitted, set_default_console
 from wmbench.errors import WmbenchError
 from wmbench.progress import Reporter
 from wmbench.vocabulary import CONTROLLERS, MODES, TIMINGS
@@ -77,6 +78,7 @@ class _LazyConsole:
 
 stdout: Console = _LazyConsole(stderr=False)  # type: ignore[assignment]
 stderr: Console = _LazyConsole(stderr=True)  # type: ignore[assignment]
+set_default_console(lambda: stdout.real())  # type: ignore[attr-defined]
 
 
 def escape(text: str) -> str:
@@ -667,8 +669,6 @@ STYLE = {"cached": "green", "computed": "cyan", "missing": "yellow", "stale": "y
 def print_status_table(rows: list[tuple[Any, str, str]], title: str = "artifacts") -> None:
     """rows: (unit, status, reason); fitted to the terminal (wmbench.cli.fit: labels and
     reasons wrap, keys are never cut)."""
-    from wmbench.cli.fit import Column, print_fitted
-
     why = any(r for _, _, r in rows)
     columns = [Column("kind", "left", key=True), Column("unit", "left", key=True, wrap=True),
                Column("key", "left", key=True), Column("status", "left")]

@@ -20,13 +20,30 @@ The width is the console's (``$COLUMNS``; 160 when output is piped, wmbench.cli.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from rich.console import Console
     from rich.table import Table
+
+
+# wmbench's stdout console, installed by wmbench.cli.common (which imports this module, so
+# this module never imports it back)
+_DEFAULT: list[Callable[[], Console]] = []
+
+
+def set_default_console(fn: Callable[[], Console]) -> None:
+    _DEFAULT[:] = [fn]
+
+
+def default_console() -> Console:
+    if not _DEFAULT:
+        from rich.console import Console
+
+        return Console()
+    return _DEFAULT[0]()
 
 
 @dataclass(frozen=True)
@@ -218,9 +235,7 @@ def fit(title: str, columns: Sequence[Column], rows: Sequence[Sequence[Any]],
     from rich.text import Text
 
     if console is None:
-        from wmbench.cli.common import stdout
-
-        console = stdout.real()  # type: ignore[attr-defined]
+        console = default_console()
     width = width or console.width
     lay = layout(columns, rows, width, console, **table_kw)
     out: list[Any] = []
@@ -237,8 +252,6 @@ def print_fitted(title: str, columns: Sequence[Column], rows: Sequence[Sequence[
                  console: Console | None = None, **table_kw: Any) -> None:
     """:func:`fit` and print every part (on ``console``, default stdout)."""
     if console is None:
-        from wmbench.cli.common import stdout
-
-        console = stdout.real()  # type: ignore[attr-defined]
+        console = default_console()
     for t in fit(title, columns, rows, console, **table_kw):
         console.print(t)
