@@ -542,6 +542,9 @@ def pa_equal(table, column: str, value: str):
     return pc.equal(table.column(column), value)
 
 
+NONE_LABEL = "perfect estimate:\ncircles the path's end"
+
+
 def _error_shapes(d: StudyData, rep: Section) -> None:
     rows = d.errorshape("errorshape")
     d.shapes = {r["shape"]: r for r in rows}
@@ -556,9 +559,11 @@ def _error_shapes(d: StudyData, rep: Section) -> None:
         d.commands("errorshape"), "lateral (body-frame) position errors; see "
         "docs/protocols.md" + (". " + note if note else ""), d.keys("errorshape")))
     rep.figures.append(Fig("errorshape", "Tracking error of synthetic error sequences",
+                           # the `none` bar explained where it stands (the table's note)
                            F.bars([r["shape"].replace("_", " ") for r in rows],
                                   {"cross-track RMSE (m)": [r["ct_rmse_m"] for r in rows]},
-                                  "cross-track RMSE (m)", "shadow-plant pure pursuit"),
+                                  "cross-track RMSE (m)", "shadow-plant pure pursuit",
+                                  notes={"none": NONE_LABEL} if note else None),
                            "Five shapes share 0.30 m position RMSE; heading bias has none."
                            + (" 'none' circles the path's end (see the table's note)."
                               if note else ""), d.commands("errorshape"),

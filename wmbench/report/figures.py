@@ -551,6 +551,19 @@ def lines_by_x(rows: Sequence[dict], observers: Sequence[str], xlabel: str,
     return fig
 
 
+def _whiskers(ax, pos, lo, hi, horizontal: bool = False, **kw) -> None:
+    """Whiskers spanning [lo, hi] exactly, wherever the estimate lies: a resampling
+    interval need not contain its estimate (a percentile interval of a biased statistic),
+    and matplotlib's errorbar refuses a negative extent."""
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    if horizontal:
+        ax.errorbar(mid, pos, xerr=half, fmt="none", **kw)
+    else:
+        ax.errorbar(pos, mid, yerr=half, fmt="none", **kw)
+
+
 @styled
 def agreement_vs_k(rows: Sequence[dict], title: str, interval: str = "") -> Figure:
     """rows: k_label, rho, top1_failures, n_conditions (and rho_lo/rho_hi,
@@ -569,8 +582,8 @@ def agreement_vs_k(rows: Sequence[dict], title: str, interval: str = "") -> Figu
     rho, lo, hi = col("rho"), col("rho_lo"), col("rho_hi")
     ax.plot(x, rho, "-", color=ACCENT[0], marker="o", ms=5, label=r"pooled Spearman $\rho$")
     if np.isfinite(lo).any():
-        ax.errorbar(x, rho, yerr=[rho - lo, hi - rho], fmt="none", ecolor=ACCENT[0],
-                    capsize=3, lw=1, label=interval or "interval")
+        _whiskers(ax, x, lo, hi, ecolor=ACCENT[0], capsize=3, lw=1,
+                  label=interval or "interval")
     span = np.concatenate([rho, lo, hi])
     span = span[np.isfinite(span)]
     if span.size:
@@ -585,7 +598,7 @@ def agreement_vs_k(rows: Sequence[dict], title: str, interval: str = "") -> Figu
             label=f"top-1 failures (of {n} conditions)")
     if np.isfinite(flo).any():
         flo, fhi = np.floor(flo + 1e-9), np.ceil(fhi - 1e-9)  # whole counts, outward
-        ax2.errorbar(x, f, yerr=[f - flo, fhi - f], fmt="none", ecolor="k", capsize=3, lw=1)
+        _whiskers(ax2, x, flo, fhi, ecolor="k", capsize=3, lw=1)
     ax2.set_ylim(0, max(n, 1))
     ax2.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax2.set_ylabel(f"top-1 failures (of {n})")
@@ -633,10 +646,11 @@ def _is_observer(name: str) -> bool:
 def bars(groups: Sequence[str], series: dict[str, Sequence[float]], ylabel: str, title: str,
          errors: dict[str, tuple[Sequence[float], Sequence[float]]] | None = None,
          colors: dict[str, str] | None = None, log: bool = False,
-         legend_cols: int | None = None) -> Figure:
+         legend_cols: int | None = None, notes: dict[str, str] | None = None) -> Figure:
     """Grouped bars: groups on x (condition names shown by their display names), one bar
     per series (observer series by display name, colour and hatch); optional (low, high)
-    whiskers. ``colors`` overrides the colour of a series."""
+    whiskers. ``colors`` overrides the colour of a series; ``notes``: group -> a short
+    text written above that group's tallest bar (a bar that needs its explanation)."""
     n = len(series)
     width = 0.8 / max(n, 1)
     x = np.arange(len(groups))
@@ -656,8 +670,14 @@ def bars(groups: Sequence[str], series: dict[str, Sequence[float]], ylabel: str,
             lo, hi = (np.asarray(v, dtype=float) for v in errors[name])
             if log:  # a whisker below zero has no place on a log axis
                 lo = np.maximum(lo, vals * 0.05)
-            ax.errorbar(pos, vals, yerr=[vals - lo, hi - vals], fmt="none", ecolor="k",
-                        capsize=2, lw=0.8)
+            _whiskers(ax, pos, lo, hi, ecolor="k", capsize=2, lw=0.8)
+    for g, text in (notes or {}).items():
+        if g in groups:
+            i = list(groups).index(g)
+            top = np.nanmax([float(v[i]) for v in series.values()])
+            ax.annotate(text, (float(x[i]), top), xytext=(0, 3), textcoords="offset points",
+                        ha="center", va="bottom", fontsize=7)
+            ax.margins(y=0.18)
     long = max(map(len, labels), default=0) * len(labels) > 60  # they would collide
     ax.set_xticks(x, labels, rotation=20 if long else 0, ha="right" if long else "center")
     ax.set_ylabel(ylabel)
@@ -688,8 +708,8 @@ def metric_bars(labels: Sequence[str], panels: Sequence[tuple],
             lo, hi = (np.asarray([np.nan if v is None else v for v in b], dtype=float)
                       for b in panel[2])
             if np.isfinite(lo).any():
-                ax.errorbar(vals, y, xerr=[vals - lo, hi - vals], fmt="none", ecolor="k",
-                            capsize=3, lw=0.9)
+                _whiskers(ax, y, lo, hi, horizontal=True, ecolor="k",
+                          capsize=3, lw=0.9)
         for yy, v in zip(y, vals, strict=True):
             if np.isfinite(v):
                 ax.annotate(f"{v:.3g}", (v, yy), xytext=(3 if v >= 0 else -3, 0),
