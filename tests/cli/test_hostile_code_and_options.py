@@ -420,9 +420,11 @@ def test_a_figure_that_cannot_be_written_is_one_line(tmp_path, monkeypatch):
     def denied(self, data):
         raise PermissionError(13, "Permission denied", str(self))
 
+    args = ("plot", "trajectory", "-o", "dr", "-c", "nominal")
+    # computed first: a piped run prints a line per unit it writes, before the error
+    assert wm(tmp_path / "store", *args, "--out", str(tmp_path / "ok.png")).exit_code == 0
     monkeypatch.setattr(Path, "write_bytes", denied)
-    line = one_error_line(wm(tmp_path / "store", "plot", "trajectory", "-o", "dr", "-c",
-                             "nominal", "--out", str(tmp_path / "t.png")))
+    line = one_error_line(wm(tmp_path / "store", *args, "--out", str(tmp_path / "t.png")))
     assert "cannot write the figure" in line and "Permission denied" in line
     assert F.FORMATS
     assert sys.getrecursionlimit() >= 1000

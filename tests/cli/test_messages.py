@@ -38,7 +38,9 @@ def test_keyword_arguments_to_an_observer_that_takes_none(tmp_path):
 
 def test_unknown_keyword_argument_of_a_class(tmp_path, monkeypatch):
     (tmp_path / "kw.py").write_text(
-        "class Obs:\n    def __init__(self, hidden=4, gain=0.1):\n        pass\n")
+        "class Obs:\n    def __init__(self, hidden=4, gain=0.1):\n        pass\n"
+        "    def init(self, pose0, ctx):\n        return {}\n"
+        "    def step(self, state, u_odo, z, mask):\n        return state, None\n")
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
     line = one_error_line(wm(tmp_path / "s", "closedloop", "-o", "kw:Obs(hiden=8)"))

@@ -173,3 +173,17 @@ def test_count_intervals_are_whole_counts_rounded_outward():
     assert _pair(Estimate(9.0, 6.975, 10.2), "top1_failures").text(False) == "9 [6, 11]"
     row = {"top1_failures": 9, "top1_failures_lo": 6.975, "top1_failures_hi": 10.2}
     assert _cell(row, "top1_failures", True).text(True) == "9\n[6, 11]"
+
+
+def test_a_title_wider_than_its_table_is_printed_whole():
+    """rich cut a title wider than its table (`study /long/path/study.toml...`, losing
+    "dry run, nothing computed"): it goes on its own lines, wrapped, never cut."""
+    console = Console(width=60, record=True)
+    title = ("study /tmp/a/very/long/path/to/some/study/file/deep/study.toml: dry run, "
+             "nothing computed")
+    for part in fit(title, [Column("step", "left", key=True), Column("units")],
+                    [["models", "3"]], console):
+        console.print(part)
+    text = console.export_text()
+    assert "…" not in text and "..." not in text
+    assert "".join(text.split()).startswith("".join(title.split()))

@@ -25,7 +25,8 @@ def test_mini_study_end_to_end(mini_chain):
     per_design = ("sweeps", "lb_sweep", "proxy_scatter", "growth", "ksweep", "grid", "modes",
                   "seeds", "matched", "errorshape", "example")
     assert figs == sorted([f"{d}-{n}.png" for d in ("paper", "robust") for n in per_design]
-                          + ["paper-proxies.png"])
+                          + ["paper-proxies.png", "paper-proxies_aggregate.png",
+                             "paper-proxies_profile.png"])
     assert all((out / "figures" / f).stat().st_size > 5000 for f in figs)
     assert html.count("data:image/png;base64,") == len(figs)  # self-contained
     assert "Command: `wmbench" in md

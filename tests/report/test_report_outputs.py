@@ -21,7 +21,8 @@ def test_every_figure_in_three_formats(mini_chain):
     figdir = mini_chain.out / "figures"
     md = (mini_chain.out / "index.md").read_text()
     stems = sorted(p.stem for p in figdir.glob("*.png"))
-    assert len(stems) == 23  # 11 per design, and the paper design's proxy leaderboard
+    # 11 per design, and the paper design's proxy leaderboard (scores, aggregate, profiles)
+    assert len(stems) == 25
     for s in stems:
         with Image.open(figdir / f"{s}.png") as im:
             assert tuple(round(v) for v in im.info["dpi"]) == (200, 200), s
@@ -50,8 +51,8 @@ def test_every_table_as_csv_and_latex(mini_chain):
         assert "gru_ekf+lb" not in tex and "_" not in tex.replace(r"\_", ""), stem
     # numbers with intervals are split into columns: the nominal table's first rows
     nominal = list(csv.DictReader(io.StringIO((out / "tables/paper-nominal.csv").read_text())))
-    assert float(nominal[0]["cross-track RMSE (m) ±95%"]) >= 0
-    assert float(nominal[0]["cross-track RMSE (m) (paper)"]) == 1.045
+    assert float(nominal[0]["cross-track RMSE 95% half-width (m)"]) >= 0
+    assert float(nominal[0]["cross-track RMSE, paper (m)"]) == 1.045
     # the claim table: one CSV row per claim, design and training seed
     claims = list(csv.DictReader(io.StringIO((out / "tables/claims.csv").read_text())))
     assert len(claims) == 15 * (1 + 2)
@@ -76,7 +77,7 @@ def built(mini_chain):
 
 def test_built_figures_use_display_names_and_keep_legends_off_the_data(built):
     rep, before = built
-    assert len(rep.figures) == 23
+    assert len(rep.figures) == 25
     seen = set()
     for f in rep.figures:
         fig = f.figure
@@ -94,7 +95,8 @@ def test_built_figures_use_display_names_and_keep_legends_off_the_data(built):
             if not hasattr(ax, "_colorbar"):
                 assert ax.lines or ax.collections or ax.patches or ax.images, f.id
         if f.id == "ksweep":
-            assert len(texts) == 2 and len(fig.axes) == 2  # both axes in the legend
+            # both axes in the legend, and the interval of rho (seed_bootstrap_rest)
+            assert len(texts) == 3 and len(fig.axes) == 2
         if f.id == "modes":
             assert len({ax.get_xlabel() for ax in fig.axes}) == 2  # one quantity per axis
     assert {"GRU-EKF", "GRU-EKF†", "SSM-DR", "DR", "EKF", "SSM-EKF†"} <= seen

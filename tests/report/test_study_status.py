@@ -41,7 +41,8 @@ def test_dry_run_names_stale_and_missing_units(mini_chain, tmp_path):
     assert stale and all(u["kind"] == "rank" for u in stale)
     assert all(u["reason"] == "settings changed (options)" for u in stale), stale
     assert all(u["command"].startswith("wmbench rank ") for u in stale)
-    j = _status(mini_chain, mini_chain.study, "--design", "paper", "--seeds", "3",
+    # 4 seeds: no design of the mini study has computed them (robust has 3)
+    j = _status(mini_chain, mini_chain.study, "--design", "paper", "--seeds", "4",
                 "--stage", "sim")
     assert j["counts"].get("missing", 0) > 0 and "cached" not in j["counts"]
     # the text form: a table per step and the units not cached, each once

@@ -243,8 +243,14 @@ def fit(title: str, columns: Sequence[Column], rows: Sequence[Sequence[Any]],
         out.append(Text.from_markup(title, style="table.title"))
     for i, idx in enumerate(lay.parts):
         t = title if len(lay.parts) == 1 else f"part {i + 1} of {len(lay.parts)}"
-        out.append(_table(t, columns, lay.widths[i], rows, idx, lay.two_lines, lay.folded[i],
-                          **table_kw))
+        table = _table(t, columns, lay.widths[i], rows, idx, lay.two_lines, lay.folded[i],
+                       **table_kw)
+        if t and len(lay.parts) == 1 and _width(t) > _total(console, table):
+            # rich cuts a title wider than its table ("...study.toml..."): on its own line
+            # it wraps, whole
+            table.title = None
+            out.append(Text.from_markup(t, style="table.title"))
+        out.append(table)
     return out
 
 

@@ -605,7 +605,7 @@ def agreement_vs_k(rows: Sequence[dict], title: str, interval: str = "") -> Figu
     ax2.set_xticks(x, [N.k(r["k_label"]) for r in rows])
     ax2.set_xlabel("measurement-update interval k (steps)")
     ax2.grid(alpha=0.3, axis="y")
-    legend(fig, [ax, ax2], ncols=3)
+    legend(fig, [ax, ax2], ncols=2)  # three entries do not fit one row of this width
     return fig
 
 
@@ -704,15 +704,17 @@ def metric_bars(labels: Sequence[str], panels: Sequence[tuple],
         vals = np.asarray([np.nan if v is None else v for v in vals], dtype=float)
         ax.barh(y, vals, 0.6, color=ACCENT[i % len(ACCENT)], alpha=0.8,
                 hatch=("", "//")[i % 2], edgecolor="white")
+        ends = vals  # where each value's label goes: past its bar and its whisker
         if len(panel) > 2 and panel[2] is not None:
             lo, hi = (np.asarray([np.nan if v is None else v for v in b], dtype=float)
                       for b in panel[2])
             if np.isfinite(lo).any():
                 _whiskers(ax, y, lo, hi, horizontal=True, ecolor="k",
                           capsize=3, lw=0.9)
-        for yy, v in zip(y, vals, strict=True):
+                ends = np.where(vals >= 0, np.fmax(vals, hi), np.fmin(vals, lo))
+        for yy, v, end in zip(y, vals, ends, strict=True):
             if np.isfinite(v):
-                ax.annotate(f"{v:.3g}", (v, yy), xytext=(3 if v >= 0 else -3, 0),
+                ax.annotate(f"{v:.3g}", (end, yy), xytext=(3 if v >= 0 else -3, 0),
                             textcoords="offset points", va="center",
                             ha="left" if v >= 0 else "right", fontsize=7)
         ax.set_xlabel(xlabel)
