@@ -98,7 +98,8 @@ def test_built_figures_use_display_names_and_keep_legends_off_the_data(built):
             if not hasattr(ax, "_colorbar"):
                 assert ax.lines or ax.collections or ax.patches or ax.images, f.id
         if f.id == "ksweep":
-            assert len(texts) == 2 and len(fig.axes) == 2  # both axes in the legend
+            # both axes in the legend, and the interval of rho (seed_bootstrap_rest)
+            assert len(texts) == 3 and len(fig.axes) == 2
         if f.id == "modes":
             assert len({ax.get_xlabel() for ax in fig.axes}) == 2  # one quantity per axis
     assert {"GRU-EKF", "GRU-EKF†", "SSM-DR", "DR", "EKF", "SSM-EKF†"} <= seen
