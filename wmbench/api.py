@@ -7,7 +7,7 @@ thin layer over these functions; a notebook can use them directly::
 
     from wmbench import api
     res = api.closedloop("dr,ekf", "nominal", seeds=10)
-    res.summary.to_pandas()
+    res.summary.to_pylist()
 
 Every function takes ``store`` (a path or Store; default ``$WMBENCH_STORE`` or
 ``./artifacts``), ``force``, ``dry_run`` (returns the plan, computes nothing),
@@ -33,6 +33,7 @@ from wmbench.runs.execute import DEFAULT_BUDGET, Run, execute
 from wmbench.runs.kinds import computable_for
 from wmbench.runs.plan import Plan, bind_all, plan
 from wmbench.store import Store
+from wmbench.store.diff import StoreDiff
 
 
 @dataclass
@@ -111,10 +112,13 @@ def store_hint(store: Store) -> str:
     return "" if Path(store.root) == default_root() else f"--store {store.root} "
 
 
-def conditions(spec: str | Sequence[str], conditions_file: str | Path | None = None
-               ) -> list[Condition]:
-    return load_conditions(conditions_file).resolve(spec if isinstance(spec, str)
-                                                    else list(spec))
+def conditions(spec: str | Sequence[str], conditions_file: str | Path | None = None,
+               scenario=None) -> list[Condition]:
+    """Condition names and groups, read in the conditions file of the scenario's plant
+    (``conditions_file``: another file of that plant's conditions)."""
+    axes = None if scenario is None else load(scenario).axes
+    return load_conditions(conditions_file, axes).resolve(spec if isinstance(spec, str)
+                                                          else list(spec))
 
 
 def seeds_of(seeds: int | str | Sequence[int]) -> Seeds:
@@ -176,7 +180,7 @@ def simulate(conds: str | Sequence[str], seeds: int | Sequence[int] = 10, *,
     """Expert trajectory logs per condition and seed (the replay protocol's input)."""
     st = open_store(store)
     episode = episode or Episode()
-    targets = requests.trajectories(conditions(conds, conditions_file), seeds_of(seeds), episode)
+    targets = requests.trajectories(conditions(conds, conditions_file, episode.scenario), seeds_of(seeds), episode)
     t, run, pl = _run(st, targets, force, computable_for("trajectories"), dry_run, executor,
                       reporter, budget)
     return _result(st, t, run, pl)
@@ -191,7 +195,7 @@ def replay(observers: str | Sequence[str], conds: str | Sequence[str],
 
     st = open_store(store)
     episode = episode or Episode()
-    targets = requests.replays(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file),
+    targets = requests.replays(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file, episode.scenario),
                                seeds_of(seeds), episode)
     t, run, pl = _run(st, targets, force, computable_for("replay"), dry_run, executor,
                       reporter, budget)
@@ -234,7 +238,7 @@ def closedloop(observers: str | Sequence[str], conds: str | Sequence[str],
     st = open_store(store)
     episode = episode or Episode()
     targets = requests.closedloops(registry.resolve(observers, episode.scenario),
-                                   conditions(conds, conditions_file), seeds_of(seeds), episode,
+                                   conditions(conds, conditions_file, episode.scenario), seeds_of(seeds), episode,
                                    traces)
     t, run, pl = _run(st, targets, force, computable_for("closedloop"), dry_run, executor,
                       reporter, budget)
@@ -254,7 +258,7 @@ def rollout(observers: str | Sequence[str], conds: str | Sequence[str],
     episode = episode or Episode()
     if stride < 1:
         raise WmbenchError(f"--stride must be >= 1, got {stride}")
-    targets = requests.rollouts(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file),
+    targets = requests.rollouts(registry.resolve(observers, episode.scenario), conditions(conds, conditions_file, episode.scenario),
                                 seeds_of(seeds), episode, grid, mode, warmup, stride)
     t, run, pl = _run(st, targets, force, computable_for("rollout"), dry_run, executor,
                       reporter, budget)
@@ -348,7 +352,7 @@ def rank(metrics: str | Sequence[str], observers: str | Sequence[str],
                        seed_bootstrap=seed_bootstrap)
     unit = rank_unit(st, [get_metric(n) for n in names], get_metric(target),
                      registry.resolve(observers, episode.scenario),
-                     conditions(conds, conditions_file), seeds_of(seeds), episode, opts,
+                     conditions(conds, conditions_file, episode.scenario), seeds_of(seeds), episode, opts,
                      warmup, stride)
     if dry_run:
         return plan(st, [unit], force, ("rank", *input_kinds(compute)), store_hint(st))
@@ -423,7 +427,7 @@ def compare(a: str, b: str, *, metric: str | None = None, target: str = "closedl
     RankOptions(boot=max(boot, 1), perm=max(perm, 1), boot_seed=boot_seed)  # validates
     st = open_store(store)
     episode = episode or Episode()
-    conds_ = conditions(conds, conditions_file)
+    conds_ = conditions(conds, conditions_file, episode.scenario)
     seed_set = seeds_of(seeds)
     cond_names = [c.name for c in conds_]
     how = _how(st, executor, reporter, budget)
@@ -502,7 +506,7 @@ def proxies(metrics: str | Sequence[str] | None = None, observers: str | Sequenc
                         baseline=base)
     st = open_store(store)
     episode = episode or Episode()
-    conds_ = conditions(conds, conditions_file)
+    conds_ = conditions(conds, conditions_file, episode.scenario)
     if splits and len(conds_) < 2:
         raise WmbenchError("held-out selection needs at least 2 conditions (or --splits 0)")
     specs = registry.resolve(observers, episode.scenario)
@@ -549,7 +553,7 @@ def export(observers: str | Sequence[str], conds: str | Sequence[str],
     st = open_store(store)
     episode = episode or Episode()
     specs = registry.resolve(observers, episode.scenario)
-    cs, seed_set = conditions(conds, conditions_file), seeds_of(seeds)
+    cs, seed_set = conditions(conds, conditions_file, episode.scenario), seeds_of(seeds)
     how = _how(st, executor, reporter, budget)
     tracks: list = []
     replays = requests.replays(specs, cs, seed_set, episode)
@@ -715,3 +719,17 @@ def report(path: str | Path | None = None, designs: Sequence[str] | None = None,
         return build_generalization(st, load_generalization(path))
     s = load_study(path)
     return build(st, s, _designs(s, designs), seeds, threads=threads)
+
+
+def diff(store_a: str | Path, store_b: str | Path, *, tolerance: float = 0.0
+         ) -> StoreDiff:
+    """What differs between two stores (``wmbench diff``): artifacts in one and not the
+    other (kind, key), and for units in both whose bytes differ, the summary numbers that
+    changed by more than ``tolerance`` (``wmbench.store.diff``). Reads both stores through
+    their verified reads; writes nothing. A missing store or a folder that is not a store
+    is a WmbenchError."""
+    from wmbench.store import diff as store_diff
+
+    a = store_diff.open_store(store_a, "STORE_A")
+    b = store_diff.open_store(store_b, "STORE_B")
+    return store_diff.diff(a, b, tolerance)

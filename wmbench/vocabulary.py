@@ -11,8 +11,12 @@ from __future__ import annotations
 # observer see is taken relative to the plant's step.
 TIMINGS = ("paper", "causal")
 
-# Controllers a scenario or --controller may name (wmbench.sim.controllers).
-CONTROLLERS = ("pure_pursuit", "pure_pursuit_time", "kanayama", "stanley")
+# The robots a scenario's [plant] table may name (wmbench.sim.plants), the default first.
+PLANTS = ("unicycle", "bicycle", "quadrotor2d")
+
+# Controllers a scenario or --controller may name (wmbench.sim.controllers and each
+# plant's own).
+CONTROLLERS = ("pure_pursuit", "pure_pursuit_time", "kanayama", "stanley", "cascade")
 # The controller of policy-coupled rollouts (its reference point advances with time).
 POLICY_CONTROLLER = "pure_pursuit_time"
 # How a time-parameterized controller's reference point advances: at the commanded speed

@@ -295,15 +295,16 @@ def execute(store, targets: Sequence, *, force: bool = False,
     return run
 
 
-def _world_of(unit) -> tuple[dict[str, float], Any, float]:
-    """(nominal sigmas, landmark map, dt) an observer of ``unit`` runs with: the unit's own
-    (``observer_world()``: a log's), else its condition's and scenario's."""
+def _world_of(unit) -> tuple[dict[str, float], Any, float, Any]:
+    """(nominal sigmas, landmark map, dt, plant) an observer of ``unit`` runs with: the
+    unit's own (``observer_world()``: a log's, the unicycle's layout, plant None), else its
+    condition's and scenario's."""
     own = getattr(unit, "observer_world", None)
     if own is not None:
-        return own()
+        return (*own(), None)
     c, sc = unit.condition, unit.episode.scenario
-    return ({k: float(getattr(c, k)) for k in ("sig_v", "sig_w", "sig_r", "sig_b")},
-            sc.landmark_xy, sc.dt)
+    return ({k: float(getattr(c, k)) for k in sc.plant.axes.told}, sc.landmark_xy, sc.dt,
+            sc.plant)
 
 
 def preflight(store, units: Sequence) -> None:
@@ -316,6 +317,7 @@ def preflight(store, units: Sequence) -> None:
 
     from wmbench.observers.checker import guard
     from wmbench.observers.protocol import ObserverContext
+    from wmbench.observers.registry import check_supports
     from wmbench.runs.kinds.learned import observer_params as _params
 
     seen: set[str] = set()
@@ -324,18 +326,28 @@ def preflight(store, units: Sequence) -> None:
         if spec is None or spec.id in seen:
             continue
         seen.add(spec.id)
-        sigmas, landmarks, dt = _world_of(u)
+        sigmas, landmarks, dt, plant = _world_of(u)
+        if plant is not None:
+            check_supports(spec, u.episode.scenario)
         obs = guard(spec.make(_params(store, spec)), spec.name)
         B = 2
-        ctx = ObserverContext(**{k: np.full(B, float(v)) for k, v in sigmas.items()},
-                              landmarks=landmarks, dt=dt)
-        state = obs.init(np.array([[0.0, 0.0, 0.0], [1.0, -0.5, 0.5]]), ctx)
-        K = ctx.landmarks.shape[0]
-        z, mask = np.zeros((B, K, 2)), np.zeros((B, K), dtype=bool)
+        if plant is None:  # a user's log: the unicycle's layout
+            from wmbench.sim.plants import UNICYCLE as plant
+        lay = plant.layout
+        ctx = ObserverContext.from_params({k: np.full(B, float(v)) for k, v in sigmas.items()},
+                                          landmarks, dt, plant)
+        pose0 = np.zeros((B, lay.n_state))
+        pose0[1, :3] = (1.0, -0.5, 0.5)
+        state = obs.init(pose0, ctx)
+        K = landmarks.shape[0]
+        C = lay.n_channels(K)
+        z, mask = np.zeros((B, C, 2)), np.zeros((B, C), dtype=bool)
         d = ctx.landmarks[0] - np.array([0.0, 0.0])
-        z[0, 0] = (np.hypot(*d), np.arctan2(d[1], d[0]))
-        mask[0, 0] = True
-        obs.step(state, np.array([[1.0, 0.1], [0.8, -0.2]]), z, mask)
+        j = C - K  # the first landmark's channel
+        z[0, j] = (np.hypot(*d), np.arctan2(d[1], d[0]))
+        mask[0, j] = True
+        u_odo = np.tile(np.array([[1.0, 0.1, 0.0], [0.8, -0.2, 0.0]]), (1, 2))[:, :lay.n_proprio]
+        obs.step(state, u_odo, z, mask)
 
 
 def _compute(store, units, tasks, executor, rep: Reporter, run: Run,

@@ -92,14 +92,18 @@ def _upstream(man: dict[str, Any], lookup: Lookup) -> dict[str, Any] | None:
 
 def _per_run(man, lookup, *, kind: str, protocol: str, columns, steps: bool = False,
              upstream: bool = False) -> Contract | None:
+    """``columns``: a column -> type mapping, or a function of the plant kind giving one
+    (the plant of the unit's episode; its trajectories' when ``upstream``)."""
     cfg = _config(man, protocol)
     if cfg is None:
         return None
     key = man["key"]
     const: dict[str, Any] = {"artifact": key}
-    if "observer" in columns:
-        const["observer"] = _name(cfg, "observer")
+    const["observer"] = _name(cfg, "observer")
     src = _upstream(man, lookup) if upstream else cfg
+    if callable(columns):  # the plant's columns; without the upstream, the common ones
+        columns = columns(_episode_plant(src)) if src is not None else \
+            {c: t for c, t in RUN.items()}
     if src is None:  # the trajectories it was made from are gone: columns and uniqueness
         uniq = ("seed", "step") if steps else ("seed",)
         return Contract(kind, columns, unique=uniq, constant=const)
@@ -109,33 +113,90 @@ def _per_run(man, lookup, *, kind: str, protocol: str, columns, steps: bool = Fa
 
 
 # ---------------------------------------------------------------------------- the kinds
-TRAJECTORIES = {"condition": S, "seed": I64, "step": I64,
-                **_cols("x_m y_m theta_rad x_true_m y_true_m theta_true_rad v_cmd omega_cmd "
-                        "v_odo omega_odo", F64), "outage": B, **SETTINGS}
+# The state, command and proprioception columns are the plant's (wmbench.sim.plants); a
+# config names its plant in its scenario's JSON (``plant.kind``; none: the unicycle).
+def _plant_of(scenario: Any) -> str:
+    """The plant layout of a scenario's JSON (its ``layout``, else its kind; a unicycle's
+    names none)."""
+    if not isinstance(scenario, dict):
+        raise ContractError("config has no scenario")
+    plant = scenario.get("plant", {"kind": "unicycle"})
+    kind = plant.get("layout", plant.get("kind")) if isinstance(plant, dict) else None
+    if not isinstance(kind, str):
+        raise ContractError("config scenario.plant has no kind")
+    return kind
+
+
+def _layout(kind: str):
+    from wmbench.errors import WmbenchError
+    from wmbench.sim.plants import layout
+
+    try:
+        return layout(kind)
+    except WmbenchError:
+        raise ContractError(f"config names an unknown plant {kind!r}") from None
+
+
+def _episode_plant(cfg: dict[str, Any]) -> str:
+    return _plant_of(_get(cfg, "episode", "scenario"))
+
+
+def trajectories_columns(kind: str = "unicycle") -> dict[str, pa.DataType]:
+    lay = _layout(kind)
+    return {"condition": S, "seed": I64, "step": I64,
+            **_cols(" ".join([*lay.state_columns(), *lay.state_columns("_true"),
+                              *lay.control_columns(), *lay.proprio_columns()]), F64),
+            "outage": B, **SETTINGS}
+
+
+def closedloop_steps_columns(kind: str = "unicycle") -> dict[str, pa.DataType]:
+    lay = _layout(kind)
+    return {**RUN, "step": I64,
+            **_cols(" ".join([*lay.state_columns("_true"), *lay.state_columns("_est"), "ct_m",
+                              *lay.control_columns()]), F64), "outage": B}
+
+
+def replay_steps_columns(kind: str = "unicycle") -> dict[str, pa.DataType]:
+    return {**RUN, "step": I64,
+            **_cols(" ".join([*_layout(kind).state_columns("_est"), "pos_err_m",
+                              "head_err_rad lat_err_m along_err_m goal_err_m v_dev_m_s "
+                              "omega_dev_rad_s ctpred_m"]), F64)}
+
+
+def errorshape_steps_columns(kind: str = "unicycle") -> dict[str, pa.DataType]:
+    lay = _layout(kind)
+    pos = [*lay.state_columns("_true")[:2], *lay.state_columns("_seen")[:2]]
+    return {"shape": S, "step": I64, **_cols(" ".join([*pos, "lat_err_m ct_m"]), F64),
+            "artifact": S}
+
+
+def dataset_columns(kind: str = "unicycle") -> dict[str, pa.DataType]:
+    from wmbench.sim.plants import axes
+    from wmbench.vocabulary import ANCHORS
+
+    lay = _layout(kind)
+    names = [*lay.state_columns("_true"), *lay.proprio_columns(),
+             *[f"{a}_{c}" for a in ANCHORS for c in lay.state_columns()],
+             *[f"ekf_{q.cov}" for q in lay.state], *lay.state_columns("0"),
+             *axes(lay.id).names]
+    return {"traj": I64, "step": I64, **_cols(" ".join(names), F64), "extra_outage": B,
+            "artifact": S}
+
+
+TRAJECTORIES = trajectories_columns()
 CLOSEDLOOP = {**RUN, **_cols("ct_rmse_m ct_max_m effort_rad2_s2 recovery_s diverged_frac "
                              "pos_rmse_m head_rmse_rad", F64)}
-CLOSEDLOOP_STEPS = {**RUN, "step": I64,
-                    **_cols("x_true_m y_true_m theta_true_rad x_est_m y_est_m theta_est_rad "
-                            "ct_m v_cmd omega_cmd", F64), "outage": B}
+CLOSEDLOOP_STEPS = closedloop_steps_columns()
 REPLAY = {**RUN, **_cols("pos_rmse_m head_rmse_rad lat_rmse_m along_rmse_m goal_rmse_m "
                          "cmd_v_rmse_m_s cmd_omega_rmse_rad_s cmd_dev ctpred_rmse_m", F64)}
-REPLAY_STEPS = {**RUN, "step": I64,
-                **_cols("x_est_m y_est_m theta_est_rad pos_err_m head_err_rad lat_err_m "
-                        "along_err_m goal_err_m v_dev_m_s omega_dev_rad_s ctpred_m", F64)}
+REPLAY_STEPS = replay_steps_columns()
 ROLLOUT = {**RUN, "mode": S, "horizon": I64, "k": F64, "k_label": S, "h": I64,
            "n_forks": I64, "warmup": I64, "stride": I64,
            **_cols("pos_rmse_m pos_mse_m2 head_rmse_rad head_mse_rad2", F64)}
 ERRORSHAPE = {"shape": S, **_cols("pos_rmse_m head_rmse_rad ct_rmse_m ct_max_m", F64),
               "artifact": S}
-ERRORSHAPE_STEPS = {"shape": S, "step": I64,
-                    **_cols("x_true_m y_true_m x_seen_m y_seen_m lat_err_m ct_m", F64),
-                    "artifact": S}
-DATASET = {"traj": I64, "step": I64,
-           **_cols("x_true_m y_true_m theta_true_rad v_odo omega_odo dr_x_m dr_y_m "
-                   "dr_theta_rad ekf_x_m ekf_y_m ekf_theta_rad ekf_pxx ekf_pyy ekf_ptt x0_m "
-                   "y0_m theta0_rad sig_v sig_w slip gyro_bias sig_r sig_b dropout_len "
-                   "dropout_period n_landmarks sensor_range", F64),
-           "extra_outage": B, "artifact": S}
+ERRORSHAPE_STEPS = errorshape_steps_columns()
+DATASET = dataset_columns()
 # values as trained: float32 or float64 (wmbench.learned.checkpoints.params_table)
 CHECKPOINT = {"tensor": S, "shape": pa.list_(I64),
               "values": (pa.list_(F64), pa.list_(pa.float32())), "artifact": S}
@@ -156,7 +217,7 @@ def trajectories(man, lookup):
     if cfg is None:
         return None
     cov = _run(cfg, _steps(cfg))
-    return Contract("trajectories", TRAJECTORIES, cov["rows"], cov["unique"],
+    return Contract("trajectories", trajectories_columns(_episode_plant(cfg)), cov["rows"], cov["unique"],
                     {"artifact": man["key"], "condition": _name(cfg, "condition")},
                     cov["within"])
 
@@ -167,7 +228,7 @@ def closedloop(man, lookup):
 
 def closedloop_steps(man, lookup):
     return _per_run(man, lookup, kind="closedloop", protocol="closedloop",
-                    columns=CLOSEDLOOP_STEPS, steps=True)
+                    columns=closedloop_steps_columns, steps=True)
 
 
 def replay(man, lookup):
@@ -176,8 +237,8 @@ def replay(man, lookup):
 
 
 def replay_steps(man, lookup):
-    return _per_run(man, lookup, kind="replay", protocol="replay", columns=REPLAY_STEPS,
-                    steps=True, upstream=True)
+    return _per_run(man, lookup, kind="replay", protocol="replay",
+                    columns=replay_steps_columns, steps=True, upstream=True)
 
 
 def rollout(man, lookup):
@@ -212,7 +273,8 @@ def errorshape_steps(man, lookup):
     cfg = _config(man, "errorshape")
     if cfg is None:
         return None
-    return Contract("errorshape", ERRORSHAPE_STEPS, unique=("shape", "step"),
+    return Contract("errorshape", errorshape_steps_columns(_plant_of(_get(cfg, "scenario"))),
+                    unique=("shape", "step"),
                     constant={"artifact": man["key"]},
                     within={"step": range(_count(_get(cfg, "n_steps"), "n_steps"))})
 
@@ -223,7 +285,7 @@ def dataset(man, lookup):
         return None
     n = _count(_get(cfg, "trajectories"), "trajectories")
     T = _count(_get(cfg, "steps"), "steps")
-    return Contract("dataset", DATASET, n * T, ("traj", "step"), {"artifact": man["key"]},
+    return Contract("dataset", dataset_columns(_plant_of(_get(cfg, "scenario"))), n * T, ("traj", "step"), {"artifact": man["key"]},
                     {"traj": range(n), "step": range(T)})
 
 
