@@ -90,8 +90,10 @@ def test_table_csv_per_condition_and_seed_bootstrap(store):
            "--seed-bootstrap", "30", "--compare", "replay_head", "--boot", "100", "--perm", "100")
     assert r.exit_code == 0, r.output
     for text in ("agreement with", "regret mean", "replay_head", "per condition",
-                 "dropout_len=34", "oracle", f"{INTERVAL_LABEL} (30 resamples"):
+                 "dropout_len=34", "oracle"):
         assert text in r.stdout
+    flat = " ".join(r.stdout.split())  # the footer wraps at the terminal width
+    assert f"[brackets]: {INTERVAL_LABEL} (30 resamples" in flat, flat
     r = wm(store, "rank", *SCOPE, "-m", "replay_pos", "--csv")
     rows = list(csv.DictReader(io.StringIO(r.stdout)))
     assert r.exit_code == 0 and [row["metric"] for row in rows] == ["replay_pos"]

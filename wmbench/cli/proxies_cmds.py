@@ -264,8 +264,8 @@ def proxies(metric: MetricOpt = None,
                 "(default: replay_pos when it is among the scores; 'none': no "
                 "differences).")] = None,
             seed_bootstrap: Annotated[int, typer.Option(
-                "--seed-bootstrap", help=f"Seed resamples for the {INTERVAL_LABEL}s (per "
-                "condition, with replacement; 0 = none).")] = 1000,
+                "--seed-bootstrap", help="Seed resamples for each statistic's "
+                f"{INTERVAL_LABEL} (per condition, with replacement; 0 = none).")] = 1000,
             boot_seed: Annotated[int, typer.Option(
                 "--boot-seed", help="Seed of the seed bootstrap (rank's draws: "
                 "default_rng([boot_seed, 2])).")] = 0,
@@ -284,9 +284,9 @@ def proxies(metric: MetricOpt = None,
                 "--latex", help="A LaTeX (booktabs) table on stdout.")] = False,
             quiet: Quiet = False) -> None:
     """Which offline score should I trust? Every score against a closed-loop target:
-    Spearman rho, pairwise accuracy, top-1 failures, mean and CVaR regret, each with its
-    interval over resampled seeds (--seed-bootstrap), and held-out selection over random condition halves
-    (see docs/statistics.md, "Proxy leaderboard")."""
+    Spearman rho, pairwise accuracy, top-1 failures, mean and CVaR regret with basic
+    bootstrap confidence intervals over evaluation seeds, and held-out selection over
+    random condition halves (see docs/statistics.md, "Proxy leaderboard")."""
     from wmbench import api
     from wmbench.errors import WmbenchError
     from wmbench.runs.plan import MissingInputs
@@ -317,7 +317,7 @@ def proxies(metric: MetricOpt = None,
         return _csv(res)
     if latex:
         machine_out().write(_latex(res, f"Offline scores against {res.target} ({what}); "
-                                     f"sorted by {sort}; {INTERVAL_LABEL}s "
+                                     f"sorted by {sort}; {INTERVAL_LABEL} "
                                      f"({seed_bootstrap} resamples)."))
         return
     _print_leaderboard(res, f"proxy leaderboard: offline scores vs {res.target} ({what}); "

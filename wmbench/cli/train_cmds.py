@@ -38,8 +38,10 @@ ModelsFile = Annotated[Path | None, typer.Option(
     "--models-file", help="A models TOML of your own (default: $WMBENCH_MODELS, else "
     "models.toml of $WMBENCH_CONFIGS, ./configs or the package's defaults).")]
 MODEL_CSV = ("model", "key", "status", "arch", "anchor", "curriculum", "seed", "best_epoch",
-             "init_val_loss", "best_val_loss", "wall_s", "stack_size", "stack_wall_s",
-             "weights_sha256", "train_dataset", "val_dataset")
+             "epochs", "best_is_last", "init_val_loss", "best_val_loss", "wall_s",
+             "stack_size", "stack_wall_s", "weights_sha256", "train_dataset", "val_dataset")
+LAST_NOTE = ("⚑: the best validation loss came at the last epoch (the model may still be "
+             "improving when training stops)")
 
 
 def _entries(zoo, model: str | None, zoo_group: str | None, curriculum: str | None,
@@ -66,14 +68,23 @@ def _entries(zoo, model: str | None, zoo_group: str | None, curriculum: str | No
 
 
 def model_rows(store, units, statuses) -> list[dict]:
-    """One row per checkpoint unit: the model, its key, status and training summary."""
+    """One row per checkpoint unit: the model, its key, status and training summary (with
+    its validation curve, ``val_loss`` per epoch, and whether the best epoch is the last)."""
+    from wmbench import api
+
+    hist = api.train_histories([u for u, s in zip(units, statuses, strict=True)
+                                if s in ("cached", "computed")], store=store)
     rows = []
     for u, s in zip(units, statuses, strict=True):
         e = u.entry
         man = store.manifest("checkpoint", u.key) if s in ("cached", "computed") else {}
+        h = hist.get(u.key)
         rows.append({"model": e.name, "key": u.key, "status": s, "arch": e.arch.arch,
                      "anchor": e.arch.anchor, "curriculum": e.curriculum.name, "seed": e.seed,
                      "best_epoch": man.get("best_epoch"),
+                     "epochs": None if h is None else h.epochs,
+                     "best_is_last": None if h is None else h.best_is_last,
+                     "val_loss": None if h is None else list(h.val_loss),
                      "init_val_loss": man.get("init_val_loss"),
                      "best_val_loss": man.get("best_val_loss"), "wall_s": man.get("wall_s"),
                      **_stack(man),
@@ -102,10 +113,18 @@ def _print_table(rows: list[dict], title: str) -> None:
                Column("s (share)"), Column("stack", "left")]
     print_fitted(escape(title), columns, [
         [escape(r["model"]), r["curriculum"], str(r["seed"]), r["key"],
-         f"[{STYLE.get(r['status'], '')}]{r['status']}[/]", fmt(r["best_epoch"]),
+         f"[{STYLE.get(r['status'], '')}]{r['status']}[/]", best_epoch(r),
          fmt(r["init_val_loss"], 5), fmt(r["best_val_loss"], 5), fmt(r["wall_s"], 1),
          "-" if not r.get("stack_size") else "alone" if r["stack_size"] == 1 else
          f"{r['stack_size']} models, {fmt(r['stack_wall_s'], 1)} s"] for r in rows])
+
+
+def best_epoch(r: dict) -> str:
+    """'27/32', or '32/32 ⚑' when the best epoch is the last; '-' untrained."""
+    if r.get("best_epoch") is None:
+        return "-"
+    of = f"/{r['epochs']}" if r.get("epochs") is not None else ""
+    return f"{r['best_epoch']}{of}" + (" ⚑" if r.get("best_is_last") else "")
 
 
 def default_workers() -> int:
@@ -167,6 +186,8 @@ def train(
             stdout.print("stack: models trained together in one batched loop; s (share): "
                          "the stack's wall seconds over the models in it", style="dim",
                          highlight=False)
+        if any(r.get("best_is_last") for r in rows):
+            stdout.print(LAST_NOTE, style="dim", highlight=False)
         stderr.print(f"{res.n_cached} cached (cache hit), {res.n_computed} trained "
                      f"in {res.wall_s:.1f} s", highlight=False)
 
@@ -214,10 +235,15 @@ def models(
     print_fitted(escape(f"models of {zoo.source} (store {store.root})"), [
         Column("model", "left", key=True), Column("arch", "left"), Column("anchor", "left"),
         Column("curriculum", "left"), Column("seed"), Column("key", "left"),
-        Column("checkpoint", "left"), Column("best val")], [
+        Column("checkpoint", "left"), Column("best epoch"), Column("best val")], [
         [escape(r["model"]), r["arch"], r["anchor"], r["curriculum"], str(r["seed"]), r["key"],
          f"[{'green' if r['status'] == 'trained' else 'yellow'}]{r['status']}[/]",
-         fmt(r["best_val_loss"], 5)] for r in rows])
+         best_epoch(r), fmt(r["best_val_loss"], 5)] for r in rows])
+    last = [r["model"] for r in rows if r.get("best_is_last")]
+    if last:
+        stdout.print(f"{len(last)} of {sum(r['status'] == 'trained' for r in rows)} trained "
+                     f"models: {LAST_NOTE}; `--json` has every validation curve",
+                     highlight=False)
     stdout.print("groups: " + "; ".join(f"{g} ({len(zoo.resolve(g))})" for g in zoo.groups),
                  highlight=False)
     missing = [r for r in rows if r["status"] == "missing"]

@@ -444,7 +444,7 @@ def _seed_sensitivity(d: StudyData, rep: Section) -> None:
             v = [cl[(o, c, "ct_rmse_m")]["mean"] for o in names]
             vals.append(v)
             paper = P.SEEDS_SSM_EKF_LB.get(c) if m == "ssm_ekf+lb" else None
-            rows.append([obs(m), c, *[f3(x) for x in v], f3(float(np.std(v))),
+            rows.append([obs(m), c, *[f3(x) for x in v], f3(float(np.std(v, ddof=1))),
                          *[f3(None if paper is None else paper[i]) for i in range(3)]])
         series[m] = [float(np.mean(v)) for v in vals]
         lo[m] = [min(v) for v in vals]
@@ -452,10 +452,12 @@ def _seed_sensitivity(d: StudyData, rep: Section) -> None:
     rep.tables.append(Table(
         "seeds", "Sensitivity to the training seed",
         ["model", "condition", *[f"seed {s} (m)" for s in st.training_seeds],
-         "sd over training seeds (m)",
+         "sample sd over training seeds (m)",
          *[f"paper SSM-EKF† seed {i} (m)" for i in range(3)]], rows,
         d.commands("seeds"),
-        f"cross-track RMSE (m), each a mean over {n} evaluation seeds", d.keys("seeds")))
+        f"cross-track RMSE (m), each a mean over {n} evaluation seeds; sd: the sample "
+         f"standard deviation over the {len(st.training_seeds)} training seeds (n - 1 in the "
+         "denominator)", d.keys("seeds")))
     rep.figures.append(Fig(
         "seeds", "Closed-loop cross-track RMSE across training seeds",
         F.bars(conds, series, "cross-track RMSE (m)", "mean over training seeds, whiskers min-max",
@@ -540,6 +542,37 @@ def pa_equal(table, column: str, value: str):
     import pyarrow.compute as pc
 
     return pc.equal(table.column(column), value)
+
+
+def _training(d: StudyData, rep: Section) -> None:
+    """Every model of the design: its best validation epoch, flagged when it is the last
+    (the model may still be improving when training stops), and the validation curves."""
+    hist = d.train_histories("training")
+    flagged = [h for h in hist if h.best_is_last]
+    rows = [[obs(h.model), f3(h.best_epoch, 0, of=h.epochs), "⚑" if h.best_is_last else "",
+             f3(h.val_loss[0], 4), f3(h.best_val_loss, 4), f3(h.val_loss[-1], 4)]
+            for h in hist]
+    rep.tables.append(Table(
+        "training", "Training: the best validation epoch of every model",
+        ["model", "best epoch", "best = last", "validation loss, untrained",
+         "validation loss, best", "validation loss, last"],
+        rows, ["wmbench models --json", *d.commands("training")],
+        f"⚑: the best validation epoch is the last ({len(flagged)} of {len(hist)} models): "
+        "the model may still be improving when training stops; the checkpoint holds the best "
+        "epoch's parameters; validation loss: the training loss on the validation set "
+        "(docs/learned.md)", d.keys("training")))
+    panels: dict[str, dict] = {}
+    for h in hist:
+        key = f"{h.arch.upper()}-{h.anchor.upper()}"
+        p = panels.setdefault(key, {"title": key, "curves": {}, "flagged": []})
+        p["curves"][h.model] = list(h.val_loss)
+        if h.best_is_last:
+            p["flagged"].append(h.model)
+    rep.figures.append(Fig(
+        "training", "Validation loss per epoch", F.validation_curves(list(panels.values())),
+        f"Each model's validation loss after each of its {hist[0].epochs if hist else 0} "
+        "epochs (log scale); x: the best epoch is the last.",
+        ["wmbench models --json", *d.commands("training")], d.keys("training")))
 
 
 NONE_LABEL = "perfect estimate:\ncircles the path's end"
@@ -671,4 +704,5 @@ def proxy_section(rep: Section, run, px, command: str) -> None:
 
 
 STEPS += [_nominal, _selection, _per_condition_stats, _compound, _ksweep, _grid, _modes,
-          _seed_sensitivity, _matched, _ablations, _error_shapes, _example, _proxies]
+          _seed_sensitivity, _matched, _ablations, _training, _error_shapes, _example,
+          _proxies]

@@ -15,8 +15,9 @@ from wmbench.report.build import (
     _ksweep_rows,
     _rank_rows,
 )
-from wmbench.report.claims import ClaimResult, ClaimSpec, _rank_diff
+from wmbench.report.claims import ClaimResult, ClaimSpec, Measured, _rank_diff, _reps
 from wmbench.runs.plan import MissingInputs
+from wmbench.stats.intervals import INTERVAL_LABEL
 from wmbench.study import Design
 from wmbench.study.generalization import Generalization, ScenarioContext
 
@@ -44,16 +45,17 @@ class ScenarioData:
 
 
 def _regret(d: ScenarioData):
-    from wmbench.stats.intervals import Estimate
-
     g = d.ctx.g
     run = d.rank("selection")
     a = g.selection[0]
     r = next(x for x in run.result.summary.to_pylist() if x["metric"] == a)
     diff, lo, hi = r.get("diff_regret_mean"), r.get("diff_lo"), r.get("diff_hi")
-    return (Estimate(-diff, -hi, -lo),
-            f"{a} - {g.compare} mean regret {diff:+.4f} m, CI over conditions "
-            f"[{lo:+.4f}, {hi:+.4f}], sign-flip p {r.get('p_signflip'):.4f}")
+    reps = _reps(run, g.compare, "regret_mean") - _reps(run, a, "regret_mean")
+    if diff is None:
+        return Measured(reps, "no comparison")
+    return Measured(reps, f"{a} - {g.compare} mean regret {diff:+.4f} m; paired bootstrap "
+                    f"over conditions [{lo:+.4f}, {hi:+.4f}], sign-flip p "
+                    f"{r.get('p_signflip'):.4f}")
 
 
 def claims(g: Generalization) -> list[ClaimSpec]:
@@ -67,7 +69,7 @@ def claims(g: Generalization) -> list[ClaimSpec]:
                   "5 vs 18 of 24", f"top-1 failures({b}) - top-1 failures({a})",
                   _rank_diff("selection", b, a, "top1_failures")),
         ClaimSpec("regret_diff", f"Selecting by {a} gives lower mean regret than by {b}.",
-                  "-0.0214 m [-0.033, -0.011]", "-(mean regret difference), CI over conditions",
+                  "-0.0214 m [-0.033, -0.011]", f"mean regret({b}) - mean regret({a}) (m)",
                   _regret),
         ClaimSpec("ksweep", f"At H = {H}, agreement falls as measurement updates get rarer "
                   f"(k = {k0} vs k = {k1}).", "0.916 -> 0.774",
@@ -106,7 +108,6 @@ def build_generalization(store, g: Generalization) -> Report:
             ["k", "Spearman ρ", "top-1 failures", "mean regret (m)"], rows,
             ks.unit.cli().text(), _interval_note(boot) if boot else "", [ks.key]))
         from wmbench.report.build import Fig
-        from wmbench.stats.intervals import INTERVAL_LABEL
 
         sec.figures.append(Fig("ksweep", f"Agreement with closed loop vs k ({name})",
                                F.agreement_vs_k(fig_rows, f"{name}, H = {g.ksweep_H}",
@@ -128,8 +129,8 @@ def build_generalization(store, g: Generalization) -> Report:
                           f"--seeds {g.seeds}")
         rep.sections.append(sec)
         for spec in specs:
-            est, detail = spec.measure(d)
-            res = ClaimResult(spec, name, {g.training_seed: est}, {g.training_seed: detail})
+            res = ClaimResult(spec, name, {g.training_seed: spec.measure(d)},
+                              boot_seed=g.boot_seed)
             rep.claims.setdefault(spec.id, {})[name] = res
     rep.claim_columns = [(n, n) for n in g.scenarios]
     return rep

@@ -1,8 +1,9 @@
 """Figures of the proxy leaderboard (wmbench.stats.proxies). Each returns a Figure.
 
-``interval_plot``: every score's statistics on the data with their seed-bootstrap
-intervals, in the interval-estimate style of rliable (Agarwal et al., 2021: a bar over
-the 95% interval, a tick at the point estimate, one row per method), best score on top.
+``interval_plot``: every score's statistics on the data with their intervals
+(``intervals.INTERVAL_LABEL``), in the interval-estimate style of rliable (Agarwal et al.,
+2021: a bar over the interval, a tick at the point estimate, one row per method), best
+score on top.
 ``interval_plot(result, stats=AGGREGATES)`` is rliable's aggregate view: each score's
 selection regret aggregated over the conditions (median, mean, CVaR) and its top-1
 accuracy, each with its interval. ``performance_profile``: rliable's performance
@@ -23,7 +24,7 @@ from matplotlib.ticker import MaxNLocator
 
 from wmbench.report.figures import recorded
 from wmbench.stats import statistics
-from wmbench.stats.intervals import INTERVAL_LABEL
+from wmbench.stats.intervals import INTERVAL_LABEL, basic_interval
 from wmbench.stats.proxies import ProxyResult
 
 # Okabe & Ito's colour-blind-safe colours, one per family of scores
@@ -62,8 +63,8 @@ def _limits(lo: np.ndarray, hi: np.ndarray, point: np.ndarray, n_focus: int
 def interval_plot(result: ProxyResult, stats: Sequence[str] = ("rho", "regret_mean"),
                   unit: str = "m", top: int | None = None, focus: float = 0.9) -> Figure:
     """One panel per statistic (default: pooled rho and mean regret), one row per score in
-    leaderboard order (best at the top); bar = 2.5-97.5% seed-bootstrap interval, tick =
-    the data's value. ``top``: only the best ``top`` scores. ``unit``: of the regrets.
+    leaderboard order (best at the top); bar = the statistic's interval
+    (``INTERVAL_LABEL``), tick = the data's value. ``top``: only the best ``top`` scores. ``unit``: of the regrets.
     ``focus``: the x range covers the best ``focus`` share of the rows; a row outside
     it is drawn to the edge and labelled with its value."""
     for s in stats:
@@ -125,7 +126,7 @@ def performance_profile(result: ProxyResult, top: int | None = 6, unit: str = "m
     """rliable's performance profile of selection regret: for each score (the best ``top``
     by the criterion, and the baseline), the share of conditions whose regret is at most
     tau, tau from 0 (top-1 accuracy) to the largest regret of any score shown; band: its
-    2.5-97.5% range over the seed resamples. Each score its own colour, line style and
+    interval over the seed resamples (``INTERVAL_LABEL``, clipped to [0, 1]). Each score its own colour, line style and
     marker."""
     if result.regret is None:
         raise ValueError("the result has no per-condition regret")
@@ -149,7 +150,7 @@ def performance_profile(result: ProxyResult, top: int | None = 6, unit: str = "m
                 label=name + (" (baseline)" if name == base else ""))
         if reps is not None:
             share = (reps[:, m, None, :] <= tau[None, :, None] + 1e-12).mean(-1)  # (R, T)
-            lo, hi = np.percentile(share, [2.5, 97.5], axis=0)
+            lo, hi = basic_interval(prof, share, lower=0.0, upper=1.0)
             ax.fill_between(tau, lo, hi, color=c, alpha=0.15, lw=0, step=None)
     ax.set_xlabel(f"selection regret threshold τ ({unit})")
     ax.set_ylabel("share of conditions with regret ≤ τ")
