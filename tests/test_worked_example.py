@@ -103,4 +103,6 @@ def test_without_the_registration_nothing_changes():
     from wmbench.stats.statistics import names
 
     assert "replay_late" not in table_names() and "kendall_tau" not in names()
-    assert sql_fingerprint() == "0543785f977a4524"  # wmbench's own rank keys stay put
+    # wmbench's own rank SQL, pinned: it moves only when that SQL does (issue 27's basic
+    # bootstrap intervals moved it from 0543785f977a4524), never with a toy registration
+    assert sql_fingerprint() == "dd74d9ab907ccad9"

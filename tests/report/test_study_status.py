@@ -48,6 +48,7 @@ def test_dry_run_names_stale_and_missing_units(mini_chain, tmp_path):
                         "--stage", "rank"], cwd=ROOT, env={**mini_chain.env, "COLUMNS": "100"},
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "dry run, nothing computed" in r.stdout and "not cached" in r.stdout
+    text = " ".join(r.stdout.split())  # a title longer than the terminal wraps whole
+    assert "dry run, nothing computed" in text and "not cached" in text
     # at 100 columns the reason may wrap inside its cell, never be cut
     assert "settings changed" in r.stdout and "(options)" in r.stdout
