@@ -295,7 +295,6 @@ def _idle(client, timeout: float = 20.0) -> bool:
 
 
 def test_dask_ctrl_c_cancels_outstanding_tasks_and_keeps_the_finished(cluster, plugins):
-    from distributed import Client
     from exec_tasks import Task
 
     ex = make_executor(scheduler=cluster)
@@ -310,9 +309,13 @@ def test_dask_ctrl_c_cancels_outstanding_tasks_and_keeps_the_finished(cluster, p
     with pytest.raises(KeyboardInterrupt):
         ex.run(tasks, on_done, lambda n=1: None)
     assert done == ["quick"]
-    with Client(cluster, set_as_default=False) as watcher:
-        assert _idle(watcher), "the slow tasks were not cancelled"
-    ex.close()
+    # watched through the executor's own connection: a second client connecting while the
+    # scheduler is busy cancelling can trip distributed's handshake (an AssertionError in
+    # Client._ensure_connected seen once in CI), which says nothing about the cancel
+    try:
+        assert _idle(ex._connect()), "the slow tasks were not cancelled"
+    finally:
+        ex.close()
 
 
 def test_dask_reports_raising_task_and_dead_worker(cluster, plugins):

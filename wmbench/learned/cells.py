@@ -24,6 +24,7 @@ def mm_fast(b: Tensor | None, x: Tensor, W: Tensor) -> Tensor:
 
 
 ROW_BLOCK = 64  # rows per fixed-shape GEMM of the online step
+COL_BLOCK = 8  # the online step's GEMM outputs are padded to a multiple of this many columns
 
 
 def mm_rowwise(b: Tensor | None, x: Tensor, W: Tensor) -> Tensor:
@@ -31,14 +32,23 @@ def mm_rowwise(b: Tensor | None, x: Tensor, W: Tensor) -> Tensor:
 
     A GEMM's rounding can depend on how many rows it is given, so the rows are padded
     to a multiple of ROW_BLOCK and multiplied block by block, every block an identical
-    (ROW_BLOCK x F) @ (F x K) GEMM (one batched call): a run's output is bit-identical
-    whatever other runs share its batch, and about 2-3x faster than one GEMM per row.
+    (ROW_BLOCK x F) @ (F x K) GEMM (one batched call). Its rounding can also depend on a
+    row's place in the block when K is not a multiple of the kernel's column tile (the
+    readout's K = 3 in float64, 6 or 7 in float32: a run's last bits then changed with
+    the seeds chunked beside it), so W and b are padded with zero columns to a multiple of
+    COL_BLOCK and the extra columns dropped. A run's output is then bit-identical whatever
+    other runs share its batch (tests/learned/test_row_invariance.py), and about 2-3x
+    faster than one GEMM per row.
     """
     M, N, F = x.shape
     K = W.shape[-1]
     if M > 1:  # training-time stacks never get here; kept general and simple
         return torch.cat([mm_rowwise(None if b is None else b[m:m + 1], x[m:m + 1],
                                      W[m:m + 1]) for m in range(M)])
+    if K % COL_BLOCK:
+        pad = (0, COL_BLOCK - K % COL_BLOCK)
+        return mm_rowwise(None if b is None else torch.nn.functional.pad(b, pad), x,
+                          torch.nn.functional.pad(W, pad))[..., :K]
     nfull, rest = divmod(N, ROW_BLOCK)
     x = x.contiguous()
     out = x.new_empty((1, N, K))

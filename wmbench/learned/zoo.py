@@ -23,7 +23,9 @@ if TYPE_CHECKING:
     from wmbench.scenario import Scenario
 
 LEARNED_SCHEMA = 1  # bump when features, cells or the training loop change meaning
-INFERENCE_VERSION = 2  # bump when the online step's arithmetic changes (observer keys only)
+# bump when the online step's arithmetic changes (observer keys only); 3: the readout's
+# GEMM padded to whole column tiles, so a run's bits no longer depend on its batch
+INFERENCE_VERSION = 3
 
 
 def default_models_path() -> Path:
