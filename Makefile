@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	# torch first, pinned: an unpinned torch (or a dependency's) pulls a multi-GB CUDA build.
 	$(VENV)/bin/pip install -q torch==2.13.0
-	$(VENV)/bin/pip install -q -e '.[dev,dask]'
+	$(VENV)/bin/pip install -q -e '.[dev,dask,gym]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -28,10 +28,13 @@ lint: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 
+# TEST_JOBS pytest-xdist workers (2 on a 2-core machine), whole test files per worker so a
+# file's fixtures are built once.
+TEST_JOBS ?= 2
 test: install
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n $(TEST_JOBS) --dist loadfile
 
 demo: install
 	$(WM) simulate --conditions nominal,compound --seeds $(DEMO_SEEDS)
