@@ -166,7 +166,8 @@ class Scenario:
         """Randomized path parameters of expert trajectories, in the family's order."""
         req, opt = PATH_PARAMS[self.path_family]
         ranges = _thaw(self.expert_path)
-        return [(k, *ranges[k]) for k in (*req, *opt) if k in ranges]
+        return [(k, float(ranges[k][0]), float(ranges[k][1])) for k in (*req, *opt)
+                if k in ranges]
 
     def make_path(self, n_samples: int, overrides: dict[str, np.ndarray] | None = None,
                   batch: int | None = None):
