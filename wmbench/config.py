@@ -170,17 +170,23 @@ class AxisSet:
                 f"(its axes: {', '.join(self.names)})")
 
 
-UNICYCLE_AXES = AxisSet("unicycle", (
-    Axis("sig_v", unit="m/s", doc="odometry speed noise"),
-    Axis("sig_w", unit="rad/s", doc="odometry yaw-rate noise"),
-    Axis("slip", lo=0.0, hi=2.0, lo_open=True, doc="odometry speed scale (wheel slip)"),
-    Axis("gyro_bias", lo=-3.0, hi=3.0, unit="rad/s", doc="odometry yaw-rate bias"),
+# The landmark sensor's axes, the same on every plant that carries it (they close each
+# plant's axis set, in this order).
+LANDMARK_AXES: tuple[Axis, ...] = (
     Axis("sig_r", unit="m", doc="landmark range noise"),
     Axis("sig_b", unit="rad", doc="landmark bearing noise"),
     Axis("dropout_len", integer=True, doc="sensing outage length, steps"),
     Axis("dropout_period", integer=True, lo=1, doc="sensing outage period, steps"),
     Axis("n_landmarks", integer=True, lo=0, hi=N_LANDMARKS_MAX, doc="active landmarks"),
     Axis("sensor_range", lo=0.0, lo_open=True, unit="m", doc="landmark sensing range"),
+)
+
+UNICYCLE_AXES = AxisSet("unicycle", (
+    Axis("sig_v", unit="m/s", doc="odometry speed noise"),
+    Axis("sig_w", unit="rad/s", doc="odometry yaw-rate noise"),
+    Axis("slip", lo=0.0, hi=2.0, lo_open=True, doc="odometry speed scale (wheel slip)"),
+    Axis("gyro_bias", lo=-3.0, hi=3.0, unit="rad/s", doc="odometry yaw-rate bias"),
+    *LANDMARK_AXES,
 ), told=("sig_v", "sig_w", "sig_r", "sig_b"))
 
 

@@ -13,11 +13,11 @@ from typing import Any
 from wmbench.config import AxisSet
 from wmbench.errors import WmbenchError
 from wmbench.sim.plants import bicycle, quadrotor2d, unicycle
-from wmbench.sim.plants.base import Layout, Plant, Quantity
+from wmbench.sim.plants.base import Layout, Plant, Quantity, Variant
 from wmbench.vocabulary import PLANTS
 
-__all__ = ["DEFAULT", "UNICYCLE", "Layout", "Plant", "Quantity", "axes", "layout",
-           "make_plant"]
+__all__ = ["DEFAULT", "UNICYCLE", "Layout", "Plant", "Quantity", "Variant", "axes",
+           "layout", "make_plant"]
 
 DEFAULT = PLANTS[0]
 UNICYCLE = unicycle.Unicycle()
@@ -27,12 +27,8 @@ _MAKERS: dict[str, Callable[..., Plant]] = {
     "bicycle": bicycle.make,
     "quadrotor2d": quadrotor2d.make,
 }
-_LAYOUTS: dict[str, tuple[Layout, AxisSet]] = {
-    unicycle.LAYOUT.id: (unicycle.LAYOUT, UNICYCLE.axes),
-    bicycle.LAYOUT.id: (bicycle.LAYOUT, bicycle.AXES),
-    bicycle.LAYOUT_GYRO.id: (bicycle.LAYOUT_GYRO, bicycle.AXES_GYRO),
-    quadrotor2d.LAYOUT.id: (quadrotor2d.LAYOUT, quadrotor2d.AXES),
-}
+_VARIANTS: dict[str, Variant] = {v.layout.id: v for v in (
+    unicycle.VARIANT, bicycle.VARIANT, bicycle.VARIANT_GYRO, quadrotor2d.VARIANT)}
 assert tuple(_MAKERS) == PLANTS
 
 
@@ -50,14 +46,17 @@ def make_plant(table: dict[str, Any], limits: dict[str, Any], where: str, pair,
 
 def layout(layout_id: str) -> Layout:
     """The layout of a plant by its id (``unicycle``)."""
-    try:
-        return _LAYOUTS[layout_id][0]
-    except KeyError:
-        raise WmbenchError(f"unknown plant layout {layout_id!r}; known: "
-                           f"{', '.join(_LAYOUTS)}") from None
+    return _variant(layout_id).layout
 
 
 def axes(layout_id: str) -> AxisSet:
     """The condition axes of a plant layout by its id."""
-    layout(layout_id)
-    return _LAYOUTS[layout_id][1]
+    return _variant(layout_id).axes
+
+
+def _variant(layout_id: str) -> Variant:
+    try:
+        return _VARIANTS[layout_id]
+    except KeyError:
+        raise WmbenchError(f"unknown plant layout {layout_id!r}; known: "
+                           f"{', '.join(_VARIANTS)}") from None

@@ -109,6 +109,19 @@ class Layout:
         return np.array([q.angle for q in self.state])
 
 
+@dataclass(frozen=True)
+class Variant:
+    """What one configuration of a plant reads and writes: its column layout, its
+    condition axes, and which of those axes its proprioception and its exteroception read
+    (a policy-coupled rollout's noise). A plant declares one per sensor configuration (the
+    car has two: wheel encoders, or a yaw-rate gyro)."""
+
+    layout: Layout
+    axes: AxisSet
+    proprio_axes: tuple[str, ...] = ()
+    sensing_axes: tuple[str, ...] = ()
+
+
 class Plant:
     """The interface of a plant (see the module docstring). Subclasses are frozen
     dataclasses holding the plant's parameters; the class variables say what it is."""
@@ -125,12 +138,17 @@ class Plant:
 
     # -- identity -------------------------------------------------------------------
     @property
-    def layout(self) -> Layout:
+    def variant(self) -> Variant:
+        """Its layout and condition axes (a ``Variant`` of the plant's module)."""
         raise NotImplementedError
 
     @property
+    def layout(self) -> Layout:
+        return self.variant.layout
+
+    @property
     def axes(self) -> AxisSet:
-        raise NotImplementedError
+        return self.variant.axes
 
     def to_json(self) -> dict[str, Any]:
         """Kind, version and parameters (a scenario's key hashes it when it is not the
@@ -140,12 +158,12 @@ class Plant:
     @property
     def proprio_axes(self) -> tuple[str, ...]:
         """The condition axes its proprioception reads (a policy-coupled rollout's)."""
-        return ()
+        return self.variant.proprio_axes
 
     @property
     def sensing_axes(self) -> tuple[str, ...]:
         """The condition axes its exteroception reads (a policy-coupled rollout's)."""
-        return ()
+        return self.variant.sensing_axes
 
     @property
     def v_limits(self) -> tuple[float, float]:

@@ -27,11 +27,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from wmbench.config import N_LANDMARKS_MAX, Axis, AxisSet
+from wmbench.config import LANDMARK_AXES, Axis, AxisSet
 from wmbench.errors import WmbenchError
 from wmbench.sim import controllers as C
 from wmbench.sim.geometry import wrap
-from wmbench.sim.plants.base import Layout, Plant, Quantity, known, positive
+from wmbench.sim.plants.base import Layout, Plant, Quantity, Variant, known, positive
 from wmbench.sim.plants.unicycle import landmarks_in_range
 from wmbench.sim.reference import Path, start_pose
 from wmbench.sim.sensing import sense
@@ -56,12 +56,7 @@ AXES = AxisSet("bicycle", (
     Axis("sig_delta", unit="rad", doc="steering-angle encoder noise"),
     Axis("speed_scale", lo=0.0, hi=2.0, lo_open=True, doc="wheel-speed scale error"),
     Axis("steer_offset", lo=-0.3, hi=0.3, unit="rad", doc="steering-angle encoder offset"),
-    Axis("sig_r", unit="m", doc="landmark range noise"),
-    Axis("sig_b", unit="rad", doc="landmark bearing noise"),
-    Axis("dropout_len", integer=True, doc="sensing outage length, steps"),
-    Axis("dropout_period", integer=True, lo=1, doc="sensing outage period, steps"),
-    Axis("n_landmarks", integer=True, lo=0, hi=N_LANDMARKS_MAX, doc="active landmarks"),
-    Axis("sensor_range", lo=0.0, lo_open=True, unit="m", doc="landmark sensing range"),
+    *LANDMARK_AXES,
 ), told=("sig_v", "sig_delta", "sig_r", "sig_b"), conditions_file="conditions_bicycle.toml")
 
 AXES_GYRO = AxisSet("bicycle_gyro", (
@@ -69,7 +64,7 @@ AXES_GYRO = AxisSet("bicycle_gyro", (
     Axis("sig_w", unit="rad/s", doc="yaw-rate gyro noise"),
     Axis("speed_scale", lo=0.0, hi=2.0, lo_open=True, doc="wheel-speed scale error"),
     Axis("gyro_bias", lo=-3.0, hi=3.0, unit="rad/s", doc="yaw-rate gyro bias"),
-    *AXES.axes[4:],
+    *LANDMARK_AXES,
 ), told=("sig_v", "sig_w", "sig_r", "sig_b"), conditions_file="conditions_bicycle_gyro.toml")
 PROPRIO = ("encoders", "gyro")
 
@@ -81,6 +76,8 @@ CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
 PROPRIO_AXES = ("speed_scale", "sig_v", "steer_offset", "sig_delta")
 PROPRIO_AXES_GYRO = ("speed_scale", "sig_v", "gyro_bias", "sig_w")
 SENSING_AXES = ("sig_r", "sig_b", "sensor_range")
+VARIANT = Variant(LAYOUT, AXES, PROPRIO_AXES, SENSING_AXES)
+VARIANT_GYRO = Variant(LAYOUT_GYRO, AXES_GYRO, PROPRIO_AXES_GYRO, SENSING_AXES)
 PARAMS = ("wheelbase", "max_steer", "max_steer_rate", "speed", "proprio")
 
 
@@ -116,20 +113,8 @@ class Bicycle(Plant):
         return self.proprio == "gyro"
 
     @property
-    def layout(self) -> Layout:
-        return LAYOUT_GYRO if self.gyro else LAYOUT
-
-    @property
-    def axes(self) -> AxisSet:
-        return AXES_GYRO if self.gyro else AXES
-
-    @property
-    def proprio_axes(self) -> tuple[str, ...]:
-        return PROPRIO_AXES_GYRO if self.gyro else PROPRIO_AXES
-
-    @property
-    def sensing_axes(self) -> tuple[str, ...]:
-        return SENSING_AXES
+    def variant(self) -> Variant:
+        return VARIANT_GYRO if self.gyro else VARIANT
 
     def to_json(self) -> dict[str, Any]:
         return {"kind": self.kind, "version": self.version, "wheelbase": self.wheelbase,

@@ -30,10 +30,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from wmbench.config import N_LANDMARKS_MAX, Axis, AxisSet
+from wmbench.config import LANDMARK_AXES, Axis, AxisSet
 from wmbench.errors import WmbenchError
 from wmbench.sim.geometry import wrap
-from wmbench.sim.plants.base import Layout, Plant, Quantity, known, positive
+from wmbench.sim.plants.base import Layout, Plant, Quantity, Variant, known, positive
 from wmbench.sim.plants.unicycle import landmarks_in_range
 from wmbench.sim.reference import Path
 from wmbench.sim.sensing import sense
@@ -62,12 +62,7 @@ AXES = AxisSet("quadrotor2d", (
     Axis("sig_fix", unit="m", doc="position-fix noise"),
     Axis("fix_period", integer=True, lo=1, doc="steps between position fixes"),
     Axis("fix_dropout", lo=0.0, hi=1.0, hi_open=True, doc="probability a fix is lost"),
-    Axis("sig_r", unit="m", doc="landmark range noise"),
-    Axis("sig_b", unit="rad", doc="landmark bearing noise"),
-    Axis("dropout_len", integer=True, doc="sensing outage length, steps"),
-    Axis("dropout_period", integer=True, lo=1, doc="sensing outage period, steps"),
-    Axis("n_landmarks", integer=True, lo=0, hi=N_LANDMARKS_MAX, doc="active landmarks"),
-    Axis("sensor_range", lo=0.0, lo_open=True, unit="m", doc="landmark sensing range"),
+    *LANDMARK_AXES,
 ), told=("sig_acc", "sig_gyro", "sig_fix", "sig_r", "sig_b"),
     conditions_file="conditions_quadrotor2d.toml")
 
@@ -76,6 +71,7 @@ CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
 }
 PROPRIO_AXES = ("sig_acc", "acc_bias", "sig_gyro", "gyro_bias")
 SENSING_AXES = ("sig_fix", "fix_period", "fix_dropout", "sig_r", "sig_b", "sensor_range")
+VARIANT = Variant(LAYOUT, AXES, PROPRIO_AXES, SENSING_AXES)
 PARAMS = ("mass", "inertia", "arm", "thrust_to_weight", "altitude", "crash_tilt",
           "substeps")
 
@@ -102,20 +98,8 @@ class Quadrotor2D(Plant):
     substeps: int = 10
 
     @property
-    def layout(self) -> Layout:
-        return LAYOUT
-
-    @property
-    def axes(self) -> AxisSet:
-        return AXES
-
-    @property
-    def proprio_axes(self) -> tuple[str, ...]:
-        return PROPRIO_AXES
-
-    @property
-    def sensing_axes(self) -> tuple[str, ...]:
-        return SENSING_AXES
+    def variant(self) -> Variant:
+        return VARIANT
 
     def to_json(self) -> dict[str, Any]:
         return {"kind": self.kind, "version": self.version, "mass": self.mass,

@@ -15,11 +15,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from wmbench.config import UNICYCLE_AXES, AxisSet
+from wmbench.config import UNICYCLE_AXES
 from wmbench.errors import WmbenchError
 from wmbench.sim import controllers as C
 from wmbench.sim.geometry import OMEGA_LIMITS, V_LIMITS, clip_controls, unicycle_step
-from wmbench.sim.plants.base import Layout, Plant, Quantity, known
+from wmbench.sim.plants.base import Layout, Plant, Quantity, Variant, known
 from wmbench.sim.reference import Path, start_pose
 from wmbench.sim.sensing import odometry, sense
 
@@ -42,6 +42,7 @@ CONTROLLER_PARAMS: dict[str, dict[str, Any]] = {
 }
 PROPRIO_AXES = ("slip", "sig_v", "gyro_bias", "sig_w")  # what odometry reads
 SENSING_AXES = ("sig_r", "sig_b", "sensor_range")  # what landmark sensing reads
+VARIANT = Variant(LAYOUT, UNICYCLE_AXES, PROPRIO_AXES, SENSING_AXES)
 
 
 @dataclass(frozen=True)
@@ -59,20 +60,8 @@ class Unicycle(Plant):
     w_lim: tuple[float, float] = OMEGA_LIMITS
 
     @property
-    def layout(self) -> Layout:
-        return LAYOUT
-
-    @property
-    def axes(self) -> AxisSet:
-        return UNICYCLE_AXES
-
-    @property
-    def proprio_axes(self) -> tuple[str, ...]:
-        return PROPRIO_AXES
-
-    @property
-    def sensing_axes(self) -> tuple[str, ...]:
-        return SENSING_AXES
+    def variant(self) -> Variant:
+        return VARIANT
 
     def to_json(self) -> dict[str, Any]:
         return {"kind": self.kind, "version": self.version}
