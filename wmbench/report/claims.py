@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wmbench.report import paper_numbers as P
+from wmbench.report.names import observer as display_name
 from wmbench.stats.intervals import (
     Estimate,
     replicate_estimate,
@@ -227,13 +228,15 @@ def _lb_claims(study) -> list[ClaimSpec]:
         pa_, pb = P.COMPOUND.get(a, float("nan")), P.COMPOUND.get(b, float("nan"))
         if "ekf" in a:
             out.append(ClaimSpec(
-                f"lb_{a}", f"Long-blackout training improves {a} under compound degradation.",
+                f"lb_{a}", f"Long-blackout training improves {display_name(a)} under compound "
+                "degradation.",
                 f"{pa_:.3f} -> {pb:.3f} m", f"cross-track {a} - {b} at compound (m)",
                 _closedloop([a, b], "compound", lambda m: m[..., 0] - m[..., 1],
                             "compound cross-track")))
         else:
             out.append(ClaimSpec(
-                f"lb_{a}", f"Long-blackout training does not improve {a} under compound "
+                f"lb_{a}", f"Long-blackout training does not improve {display_name(a)} under "
+                "compound "
                 "degradation.", f"{pa_:.3f} -> {pb:.3f} m",
                 f"cross-track {b} - {a} at compound (m)",
                 _closedloop([a, b], "compound", lambda m: m[..., 1] - m[..., 0],
