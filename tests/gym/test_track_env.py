@@ -90,6 +90,27 @@ def test_reward_and_info_follow_their_definitions():
         assert np.array_equal(info["state"], u.runs.loop.s[0])
 
 
+def test_progress_weight_rewards_the_arc_gained():
+    env = gym.make(ENV_ID, progress_weight=2.0, **WHOLE)
+    u = env.unwrapped
+    _, info = env.reset(seed=1)
+    before, gained = info["progress_m"], 0.0
+    for _ in range(60):
+        _, r, _, _, info = env.step(u.expert_action())
+        applied = u.runs.loop.u[0]
+        step = info["progress_m"] - before
+        before = info["progress_m"]
+        assert step >= 0.0
+        gained += step
+        assert r == -(info["cross_track_m"] ** 2 + 0.01 * float((applied**2).sum())) \
+            + 2.0 * step
+    assert gained > 3.0  # about 1 m/s for 6 s along the figure-eight
+    env.reset(seed=1)
+    for _ in range(60):  # standing still gains nothing
+        _, r, _, _, info = env.step(np.zeros(2))
+    assert info["progress_m"] == 0.0 and r == 0.0
+
+
 def test_reset_seed_reproduces_the_world():
     env = gym.make(ENV_ID)
 
@@ -175,6 +196,7 @@ def test_entry_point_and_module_id_register_the_env():
     ({"observer": "nope"}, ["'nope'", "ekf"]),
     ({"effort_weight": -1.0}, ["effort_weight", "-1.0", ">= 0"]),
     ({"effort_weight": float("nan")}, ["effort_weight", "nan"]),
+    ({"progress_weight": "1"}, ["progress_weight", "'1'"]),
     ({"obs_extra": ("pose",)}, ["'pose'", "proprio", "measurements"]),
     ({"divergence_m": 0}, ["divergence_m", "> 0"]),
     ({"seed": -1}, ["seed", "-1"]),

@@ -54,6 +54,7 @@ class TrackConfig:
     params: Any  # a learned observer's tensors (None for the others)
     episode: Episode  # the scenario's steps, timing "paper", its default controller
     effort_weight: float
+    progress_weight: float
     obs_extra: tuple[str, ...]
     terminate_at_end: bool
     divergence_m: float | None
@@ -107,7 +108,7 @@ def control_limits(plant) -> tuple[np.ndarray, np.ndarray]:
 
 def track_config(scenario: Any = None, condition: Any = "nominal", observer: Any = "ekf", *,
                  seed: int = 0, effort_weight: float = EFFORT_WEIGHT,
-                 obs_extra: Any = (), terminate_at_end: bool = True,
+                 progress_weight: float = 0.0, obs_extra: Any = (), terminate_at_end: bool = True,
                  divergence_m: float | None = DIVERGENCE_M, obs_bound: float = OBS_BOUND,
                  store: Any = None, conditions_file: Any = None) -> TrackConfig:
     """Validate the keyword arguments (one ``WmbenchError`` naming the value and the
@@ -159,6 +160,7 @@ def track_config(scenario: Any = None, condition: Any = "nominal", observer: Any
         raise WmbenchError(f"obs_extra {extra!r}: each of {', '.join(OBS_EXTRA)} at most "
                            f"once, got {', '.join(map(repr, bad)) or 'a repeat'}")
     w = _number("effort_weight", effort_weight, 0.0, EFFORT_MAX)
+    wp = _number("progress_weight", progress_weight, 0.0, EFFORT_MAX)
     div = None if divergence_m is None else _number("divergence_m", divergence_m, 0.0, 1e6,
                                                     strict=True)
     bound = _number("obs_bound", obs_bound, 0.0, 1e12, strict=True)
@@ -167,7 +169,7 @@ def track_config(scenario: Any = None, condition: Any = "nominal", observer: Any
     seed = _seed(seed)
     spec = specs[0]
     params = observer_params(api.open_store(store), spec) if spec.model is not None else None
-    return TrackConfig(sc, cond, spec, params, ep, w, tuple(x for x in OBS_EXTRA if x in extra),
+    return TrackConfig(sc, cond, spec, params, ep, w, wp, tuple(x for x in OBS_EXTRA if x in extra),
                        terminate_at_end, div, bound, seed)
 
 
@@ -235,13 +237,18 @@ class _Runs:
         self.ct = ct = self.tracking_error(target, k)
         ua = loop.u  # the command as it reached the plant
         reward = -(ct * ct + cfg.effort_weight * (ua * ua).sum(-1))
+        gained = self._advance(loop.s)
+        if cfg.progress_weight:
+            reward = reward + cfg.progress_weight * gained
         term = np.zeros(self.B, dtype=bool)
         if loop.dead is not None:
             term |= loop.dead
         if cfg.divergence_m is not None:
             term |= ~(ct <= cfg.divergence_m)  # NaN (a lost plant) diverges too
         if cfg.has_end:
-            term |= self._at_end(loop.s)
+            xy = loop.path.xy
+            last = np.hypot(*(xy[:, -1] - loop.s[:, :2]).T)
+            term |= (self.progress == xy.shape[1] - 1) & (last <= END_RADIUS_M)
         trunc = np.full(self.B, loop.k >= loop.n_steps) & ~term
         return reward, term, trunc
 
@@ -254,18 +261,21 @@ class _Runs:
             pos = np.broadcast_to(pos, (self.B, k + 1, 2))
         return plant.tracking_error(loop.path, pos, sc.cross_track, loop.timing)[:, -1]
 
-    def _at_end(self, s: np.ndarray) -> np.ndarray:
-        """(B,) the true position has followed the path to its last sample (progress
-        moves to the nearest of the next END_WINDOW samples) and is within END_RADIUS_M
-        of it."""
-        xy = self.loop.path.xy
-        n = xy.shape[1]
+    def _advance(self, s: np.ndarray) -> np.ndarray:
+        """(B,) m the arc length gained along the path: the progress (a path sample index,
+        never decreasing) moves to the sample nearest the true position s among itself
+        and the next END_WINDOW samples (so a path that crosses itself is followed, not
+        jumped along)."""
+        path = self.loop.path
+        n = path.n
         idx = np.minimum(self.progress[:, None] + np.arange(END_WINDOW + 1)[None], n - 1)
         b = np.arange(self.B)[:, None]
-        d = np.hypot(*(xy[b, idx] - s[:, None, :2]).transpose(2, 0, 1))
-        self.progress = idx[np.arange(self.B), np.argmin(d, axis=1)]
-        last = np.hypot(*(xy[:, -1] - s[:, :2]).T)
-        return (self.progress == n - 1) & (last <= END_RADIUS_M)
+        d = np.hypot(*(path.xy[b, idx] - s[:, None, :2]).transpose(2, 0, 1))
+        new = idx[np.arange(self.B), np.argmin(np.nan_to_num(d, nan=np.inf), axis=1)]
+        rows = np.arange(self.B)
+        gained = path.arc[rows, new] - path.arc[rows, self.progress]
+        self.progress = new
+        return gained
 
     # -- what the policy sees -----------------------------------------------------------
     def observation(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -290,12 +300,15 @@ class _Runs:
 
     def info(self) -> dict[str, np.ndarray]:
         """Per run: the true state now, the true state the step was scored against, its
-        tracking error (m) and the step count."""
+        tracking error (m), the arc length (m) of the progress along the path and the
+        step count."""
         loop = self.loop
         k = loop.k
         scored = loop.target[k - 1] if k else loop.s
         return {"state": loop.s.copy(), "scored_state": scored.copy(),
-                "cross_track_m": self.ct.copy(), "step": np.full(self.B, k)}
+                "cross_track_m": self.ct.copy(),
+                "progress_m": loop.path.arc[np.arange(self.B), self.progress],
+                "step": np.full(self.B, k)}
 
 
 # ---------------------------------------------------------------------------- single env
@@ -307,8 +320,9 @@ class TrackEnv(gym.Env):
     (values per channel, then the mask); a float64 Box clipped to +-``obs_bound``.
     action: the plant's controls (``scenario.plant.layout.control``), a Box with its
     actuator limits; the plant's own ``clip`` applies them (and any rate limit).
-    reward: -(e^2 + effort_weight |u|^2), e the plant's tracking error (m) of the scored
-    true state, u the applied command. terminated: the path's end reached (a path whose
+    reward: -(e^2 + effort_weight |u|^2) + progress_weight p, e the plant's tracking error
+    (m) of the scored true state, u the applied command, p the arc length (m) the run
+    gained along the path this step (``progress_weight`` 0 by default). terminated: the path's end reached (a path whose
     progress stops there, unless ``terminate_at_end=False``), e > ``divergence_m``
     (None: never) or the plant crashed; truncated at the scenario's steps.
     ``reset(seed=s)``: the world of (condition, s) of ``wmbench closedloop``; a reset
