@@ -20,7 +20,8 @@ from wmbench.errors import WmbenchError  # noqa: E402
 from wmbench.gym import ENV_ID  # noqa: E402
 from wmbench.store import Store  # noqa: E402
 
-WHOLE = {"terminate_at_end": False, "divergence_m": None}  # wmbench's own episode
+WHOLE = {"terminate_at_end": False, "terminate_on_crash": False,  # wmbench's own episode
+         "divergence_m": None}
 SEEDS = [0, 1, 2]
 
 
@@ -62,7 +63,7 @@ def _vector_ct(kw, seeds):
 
 @pytest.mark.parametrize("observer,condition,scenario", [
     ("ekf", "nominal", None), ("dr", "dropout_len=34", None), ("ekf", "nominal", "car"),
-    ("learned", "nominal", None)])
+    ("dr", "nominal", "quadrotor"), ("learned", "nominal", None)])
 def test_expert_driven_env_is_wmbench_closedloop(observer, condition, scenario, tmp_path,
                                                  tiny_trained, monkeypatch):
     store = Store(tmp_path / "s")
@@ -144,6 +145,13 @@ def test_path_end_and_divergence_terminate():
         if term:
             break
     assert term and info["cross_track_m"] > 0.5
+    env = gym.make(ENV_ID, scenario="quadrotor", observer="dr", divergence_m=None)
+    env.reset(seed=0)  # dead reckoning drifts until the quadrotor crashes
+    while True:
+        _, _, term, trunc, info = env.step(env.unwrapped.expert_action())
+        if term or trunc:
+            break
+    assert term and env.unwrapped.runs.loop.dead[0]
 
 
 def _fixable(ws):
@@ -188,6 +196,14 @@ def test_entry_point_and_module_id_register_the_env():
     assert ep.value == "wmbench.gym:register_envs"
     ep.load()()  # what a Gymnasium that loads plug-ins calls: a no-op the second time
     assert ENV_ID in gym.envs.registry
+
+
+def test_a_learned_observer_without_its_checkpoint_names_the_command(tmp_path, tiny_trained,
+                                                                     monkeypatch):
+    monkeypatch.setenv("WMBENCH_MODELS", str(tiny_trained[0]))
+    with pytest.raises(WmbenchError, match=r"'ssm_dr' needs its trained checkpoint.*"
+                                           r"wmbench .*train --model ssm_dr"):
+        gym.make(ENV_ID, observer="ssm_dr", store=tmp_path / "empty")
 
 
 @pytest.mark.parametrize("kw,words", [

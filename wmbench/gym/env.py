@@ -7,7 +7,8 @@ emits its proprioception and senses, the observer steps, and its estimate is the
 observation. The world of (condition, seed) is the one ``wmbench closedloop`` draws
 (``wmbench.sim.noise.draw_world``, protocol ``closedloop``), so driving the environment
 with :meth:`TrackEnv.expert_action` (the scenario's controller on the estimate) with
-``terminate_at_end=False, divergence_m=None`` is ``wmbench closedloop``, bit for bit.
+``terminate_at_end=False, terminate_on_crash=False, divergence_m=None`` (nothing ends an
+episode before the scenario's steps) is ``wmbench closedloop``, bit for bit.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ class TrackConfig:
     progress_weight: float
     obs_extra: tuple[str, ...]
     terminate_at_end: bool
+    terminate_on_crash: bool
     divergence_m: float | None
     obs_bound: float
     seed: int
@@ -108,7 +110,8 @@ def control_limits(plant) -> tuple[np.ndarray, np.ndarray]:
 
 def track_config(scenario: Any = None, condition: Any = "nominal", observer: Any = "ekf", *,
                  seed: int = 0, effort_weight: float = EFFORT_WEIGHT,
-                 progress_weight: float = 0.0, obs_extra: Any = (), terminate_at_end: bool = True,
+                 progress_weight: float = 0.0, obs_extra: Any = (),
+                 terminate_at_end: bool = True, terminate_on_crash: bool = True,
                  divergence_m: float | None = DIVERGENCE_M, obs_bound: float = OBS_BOUND,
                  store: Any = None, conditions_file: Any = None) -> TrackConfig:
     """Validate the keyword arguments (one ``WmbenchError`` naming the value and the
@@ -164,13 +167,27 @@ def track_config(scenario: Any = None, condition: Any = "nominal", observer: Any
     div = None if divergence_m is None else _number("divergence_m", divergence_m, 0.0, 1e6,
                                                     strict=True)
     bound = _number("obs_bound", obs_bound, 0.0, 1e12, strict=True)
-    if not isinstance(terminate_at_end, bool):
-        raise WmbenchError(f"terminate_at_end must be True or False, got {terminate_at_end!r}")
+    for name, flag in (("terminate_at_end", terminate_at_end),
+                       ("terminate_on_crash", terminate_on_crash)):
+        if not isinstance(flag, bool):
+            raise WmbenchError(f"{name} must be True or False, got {flag!r}")
     seed = _seed(seed)
     spec = specs[0]
-    params = observer_params(api.open_store(store), spec) if spec.model is not None else None
+    params = None
+    if spec.model is not None:
+        st = api.open_store(store)
+        try:
+            params = observer_params(st, spec)
+        except WmbenchError as e:
+            import shlex
+
+            from wmbench.runs.kinds.learned import CheckpointUnit
+
+            how = f"{CheckpointUnit(spec.model).command()} --store {shlex.quote(str(st.root))}"
+            raise WmbenchError(f"observer {spec.name!r} needs its trained checkpoint in the "
+                               f"store {st.root} ({e}); make it with: {how}") from None
     return TrackConfig(sc, cond, spec, params, ep, w, wp, tuple(x for x in OBS_EXTRA if x in extra),
-                       terminate_at_end, div, bound, seed)
+                       terminate_at_end, terminate_on_crash, div, bound, seed)
 
 
 def _number(name: str, v: Any, lo: float, hi: float, strict: bool = False) -> float:
@@ -241,7 +258,7 @@ class _Runs:
         if cfg.progress_weight:
             reward = reward + cfg.progress_weight * gained
         term = np.zeros(self.B, dtype=bool)
-        if loop.dead is not None:
+        if loop.dead is not None and cfg.terminate_on_crash:
             term |= loop.dead
         if cfg.divergence_m is not None:
             term |= ~(ct <= cfg.divergence_m)  # NaN (a lost plant) diverges too
@@ -324,7 +341,8 @@ class TrackEnv(gym.Env):
     (m) of the scored true state, u the applied command, p the arc length (m) the run
     gained along the path this step (``progress_weight`` 0 by default). terminated: the path's end reached (a path whose
     progress stops there, unless ``terminate_at_end=False``), e > ``divergence_m``
-    (None: never) or the plant crashed; truncated at the scenario's steps.
+    (None: never) or the plant crashed (unless ``terminate_on_crash=False``); truncated
+    at the scenario's steps.
     ``reset(seed=s)``: the world of (condition, s) of ``wmbench closedloop``; a reset
     without a seed draws the next episode's seed from the environment's generator (the
     first one: the ``seed`` keyword argument).
