@@ -95,10 +95,19 @@ def load(scenario=None):
 
 
 def episode(scenario=None, n_steps: int | None = None, timing: str = "paper",
-            controller: str | None = None) -> Episode:
-    """Episode settings in a scenario (length and controller default to the scenario's)."""
-    return Episode(n_steps=n_steps, timing=timing, controller=controller,
-                   scenario=load(scenario))
+            controller: str | None = None, store=None) -> Episode:
+    """Episode settings in a scenario (length and controller default to the scenario's).
+
+    ``controller``: a built-in family, a learned policy's name (``bc``), a plug-in's or
+    ``module:Class(key=value)`` (wmbench.controllers.registry). A learned policy's weights
+    are read from ``store`` (default ./artifacts): it must have been trained there."""
+    ep = Episode(n_steps=n_steps, timing=timing, controller=controller,
+                 scenario=load(scenario))
+    if not ep.builtin_controller:
+        from wmbench.runs.kinds.policy import bind_controller
+
+        ep = bind_controller(open_store(store), ep)
+    return ep
 
 
 def open_store(store: str | Path | Store | None) -> Store:
@@ -294,6 +303,32 @@ def train(entries: Sequence, *, store=None, force: bool = False, dry_run: bool =
     t, run, pl = _run(st, targets, force, computable_for("checkpoint"), dry_run, executor,
                       reporter, DEFAULT_BUDGET)
     return _result(st, t, run, pl)
+
+
+def train_policy(names: str | Sequence[str], *, scenario=None, store=None,
+                 force: bool = False, dry_run: bool = False, executor=None,
+                 reporter: Reporter = SILENT) -> Result:
+    """Train behaviour-cloned policies (``[policy.NAME]`` of configs/models.toml) in a
+    scenario, with the expert trajectories they need; cached by key."""
+    from wmbench.learned.policy import policy_entry
+    from wmbench.runs.base import dedupe
+    from wmbench.runs.kinds.policy import PolicyUnit
+
+    st = open_store(store)
+    sc = load(scenario)
+    targets = dedupe(PolicyUnit(policy_entry(n, sc)) for n in _names(names))
+    t, run, pl = _run(st, targets, force, ("policy", "trajectories"), dry_run, executor,
+                      reporter, DEFAULT_BUDGET)
+    return _result(st, t, run, pl)
+
+
+def check_controller(name: str, *, scenario=None, store=None) -> list:
+    """The controller conformance checks (wmbench.controllers.testing) of one controller
+    in a scenario: a list of CheckResult."""
+    from wmbench.controllers.testing import run_checks
+
+    ep = episode(scenario, controller=name, store=store)
+    return run_checks(ep.controller, ep.scenario)
 
 
 def train_histories(units: Sequence, *, store=None) -> dict[str, Any]:

@@ -30,7 +30,13 @@ from wmbench.errors import WmbenchError
 from wmbench.sim.plants import DEFAULT as DEFAULT_PLANT
 from wmbench.sim.plants import UNICYCLE, Plant, make_plant
 from wmbench.sim.plants.unicycle import CONTROLLER_PARAMS  # noqa: F401  (re-exported)
-from wmbench.vocabulary import CROSS_TRACK, OUTAGES, PATH_FAMILIES, REFERENCE_TIMINGS
+from wmbench.vocabulary import (
+    CONTROLLERS,
+    CROSS_TRACK,
+    OUTAGES,
+    PATH_FAMILIES,
+    REFERENCE_TIMINGS,
+)
 from wmbench.vocabulary import PATH_ENDS as ENDS
 
 SCENARIO_DIR = CONFIG_DIR / "scenarios"
@@ -198,8 +204,12 @@ class Scenario:
         p = dict(_thaw(self.controller_params).get(family, {}))
         return self.plant.controller_kwargs(family, p, self)
 
-    def make_controller(self, family: str, path, v_cmd: np.ndarray, n_steps: int):
-        """A controller of ``family`` driving this scenario's plant on ``path``."""
+    def make_controller(self, family, path, v_cmd: np.ndarray, n_steps: int):
+        """A controller of ``family`` driving this scenario's plant on ``path``: a built-in
+        family's name, or a plug-in / learned controller's spec (anything with
+        ``make(scenario, path, v_cmd, n_steps)``: wmbench.controllers.registry)."""
+        if not isinstance(family, str):
+            return family.make(self, path, v_cmd, n_steps)
         return self.plant.make_controller(family, path, v_cmd, n_steps,
                                           **self.controller_kwargs(family))
 
@@ -369,8 +379,15 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
 
     ctl = dict(_table(raw, "controller", where))
     families = tuple(plant.controllers)
-    default = _choice(f"{where}: controller.default",
-                      ctl.pop("default", plant.default_controller), families)
+    default = ctl.pop("default", plant.default_controller)
+    if isinstance(default, str) and default.strip() and default not in CONTROLLERS:
+        # a plug-in or learned controller (module:Class(...), an entry point, a policy of
+        # configs/models.toml): resolved, fingerprinted and checked when an episode uses it
+        # (wmbench.controllers.registry); only its spelling is checked here
+        if len(default) > 4096 or not default.isprintable():
+            raise WmbenchError(f"{where}: controller.default must be a controller name")
+    else:
+        default = _choice(f"{where}: controller.default", default, families)
     _known(ctl, families, f"{where} [controller]")
     cparams: dict[str, dict[str, Any]] = {}
     for fam, defaults in plant.controllers.items():

@@ -19,7 +19,7 @@ def test_tables_and_stages_come_from_the_table():
     assert len(names) == len(set(names))
     for k in KINDS.values():
         assert k.tables[-1] == k.name
-    assert set(kinds_in("models")) == {"dataset", "checkpoint"}
+    assert set(kinds_in("models")) == {"dataset", "checkpoint", "policy"}
     assert "rank" not in kinds_in("evaluation") and "rank" in kinds_in("statistics")
     assert set(kinds_in("evaluation", scores_only=True)) == {"trajectories", "replay",
                                                              "closedloop", "rollout"}

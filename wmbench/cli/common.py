@@ -140,7 +140,9 @@ def opts() -> GlobalOpts:
 # -- choices (typer shows them in --help and completes them; tests check they equal the
 # shared vocabulary: wmbench.vocabulary) --------------------------------------------
 TimingChoice = Literal[TIMINGS]  # type: ignore[valid-type]
-ControllerChoice = Literal[CONTROLLERS]  # type: ignore[valid-type]
+# A built-in family (CONTROLLERS), a plug-in's or a learned policy's name, or
+# module:Class(key=value): any text, resolved by wmbench.controllers.registry.
+ControllerChoice = str
 ModeChoice = Literal[MODES]  # type: ignore[valid-type]
 
 
@@ -163,6 +165,15 @@ def complete_observers(incomplete: str) -> list[str]:
         from wmbench.observers import registry
 
         return [*registry.groups(), *registry.known_names()]
+
+    return _complete_items(incomplete, _quietly(names))
+
+
+def complete_controllers(incomplete: str) -> list[str]:
+    def names():
+        from wmbench.controllers import registry
+
+        return registry.known_names()
 
     return _complete_items(incomplete, _quietly(names))
 
@@ -274,8 +285,10 @@ Timing = Annotated[TimingChoice, typer.Option(
 Steps = Annotated[int | None, typer.Option(
     "--steps", help="Episode length in steps (default: the scenario's).")]
 Controller = Annotated[ControllerChoice | None, typer.Option(
-    "--controller", help="Controller of the episodes (default: the scenario's), with the "
-    "scenario's parameters.")]
+    "--controller", help="Controller of the episodes (default: the scenario's): a built-in "
+    "family (" + "|".join(CONTROLLERS) + ") with the scenario's parameters, a learned "
+    "policy (bc), a plug-in's name or module:Class(key=value).",
+    autocompletion=complete_controllers)]
 Scenario = Annotated[str | None, typer.Option(
     "--scenario", "-s", help="World and task: a scenario name (wmbench scenarios) or a TOML "
     "file (default: paper).", autocompletion=complete_scenarios)]
@@ -715,7 +728,7 @@ def eval_options(steps: int | None, timing: str, controller: str | None,
                  scenario: str | None = None):
     from wmbench.api import episode
 
-    return episode(scenario, steps, timing, controller)
+    return episode(scenario, steps, timing, controller, store=get_store())
 
 
 def run_kwargs(quiet: bool, as_json: bool = False) -> dict[str, Any]:

@@ -86,7 +86,7 @@ def compare(
 
     one_output(json=json, csv=csv)
     store = get_store()
-    ep = api.episode(scenario, steps, timing, controller)
+    ep = api.episode(scenario, steps, timing, controller, store=get_store())
     rep = RichReporter(quiet or json or csv, warnings=not quiet)
     try:
         got = api.compare(a, b, metric=metric, target=target, observers=observers,
@@ -113,7 +113,7 @@ def compare(
     if quiet:
         return
     t = Table(title=escape(f"{a} - {b}: {what} ({unit}), {len(cond_names)} conditions, "
-                           f"{seeds_title(seed_set)}, {ep.scenario.name}, {ep.controller}, "
+                           f"{seeds_title(seed_set)}, {ep.scenario.name}, {ep.controller_name}, "
                            f"{ep.timing} timing"), title_justify="left")
     t.add_column("condition")
     if picks is not None:

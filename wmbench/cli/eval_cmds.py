@@ -246,7 +246,7 @@ def closedloop(observers: Observers = "analytic", conditions: Conditions = "nomi
     if quiet and not (json or csv):
         return
     render_summary(res, CLOSEDLOOP_COLS,
-                   f"closed loop ({seeds_title(seed_set)}, {ep.scenario.name}, {ep.controller}, "
+                   f"closed loop ({seeds_title(seed_set)}, {ep.scenario.name}, {ep.controller_name}, "
                    f"{ep.timing} timing)", json, csv, full, configs_json(conditions_file, ep))
 
 

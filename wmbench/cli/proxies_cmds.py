@@ -224,7 +224,7 @@ def _json(run, req, seeds: int) -> dict:
     res = run.result
     out = {"target": res.target, "observers": list(res.observers),
            "conditions": list(res.conditions), "seeds": seeds,
-           "scenario": req.episode.scenario.name, "controller": req.episode.controller,
+           "scenario": req.episode.scenario.name, "controller": req.episode.controller_name,
            "timing": req.episode.timing,
            "options": {**asdict(res.options), "boot_seed": req.boot_seed,
                        "split_seed": req.split_seed, "warmup": req.warmup,
@@ -294,7 +294,7 @@ def proxies(metric: MetricOpt = None,
     if sum([json, csv, latex]) > 1:
         raise WmbenchError("give one of --json, --csv, --latex")
     store = get_store()
-    ep = api.episode(scenario, steps, timing, controller)
+    ep = api.episode(scenario, steps, timing, controller, store=get_store())
     rep = RichReporter(quiet or json or csv or latex, warnings=not quiet)
     try:
         run = api.proxies(metric, observers, conditions, seeds, target=target,
@@ -310,7 +310,7 @@ def proxies(metric: MetricOpt = None,
     base = req.options.baseline
     res = run.result
     what = (f"{len(res.conditions)} conditions x {len(res.observers)} observers, {seeds} "
-            f"seeds, {ep.scenario.name}, {ep.controller}, {ep.timing} timing")
+            f"seeds, {ep.scenario.name}, {ep.controller_name}, {ep.timing} timing")
     if json:
         return emit_json(_json(run, req, seeds))
     if csv:

@@ -22,6 +22,7 @@ from wmbench.cli.common import (
     Steps,
     Timing,
     cli_command,
+    complete_controllers,
     complete_metrics,
     emit_json,
     emit_records_csv,
@@ -41,7 +42,8 @@ from wmbench.stats.intervals import INTERVAL_LABEL
 
 Controller = Annotated[ControllerChoice | None, typer.Option(
     "--controller", help="Controller of the episodes (closed loop and logged trajectories; "
-    "default: the scenario's).")]
+    "default: the scenario's).",
+    autocompletion=complete_controllers)]
 MetricOpt = Annotated[list[str] | None, typer.Option(
     "--metric", "-m", help="Offline score(s) to rank by; repeat or comma-separate for one row "
     "each (default replay_pos). See --list-metrics.", autocompletion=complete_metrics)]
@@ -217,7 +219,7 @@ def rank(metric: MetricOpt = None,
     from wmbench.runs.plan import MissingInputs
 
     store = get_store()
-    ep = api.episode(scenario, steps, timing, controller)
+    ep = api.episode(scenario, steps, timing, controller, store=get_store())
     rep = RichReporter(quiet or json or csv or latex, warnings=not quiet)
     if dry_run:  # the rank table and, with --compute, the inputs it would compute
         return print_plan(api.rank(
@@ -256,7 +258,7 @@ def rank(metric: MetricOpt = None,
         return emit_json(out)
     title = (f"agreement with {tgt.name} ({len(cond_names)} conditions x "
              f"{len(obs_names)} observers, {seeds_title(seed_set)}, {ep.scenario.name}, "
-             f"{ep.controller}, {ep.timing} timing)")
+             f"{ep.controller_name}, {ep.timing} timing)")
     if csv:
         table = result.per_condition if per_condition else result.summary
         return emit_records_csv(table.to_pylist(), table.column_names)

@@ -23,6 +23,7 @@ from wmbench.cli.common import (
     Steps,
     Timing,
     cli_command,
+    complete_controllers,
     emit_json,
     emit_records_csv,
     escape,
@@ -40,7 +41,8 @@ from wmbench.cli.common import (
 
 Controller = Annotated[ControllerChoice | None, typer.Option(
     "--controller", help="Controller of the logged trajectories (default: the scenario's; "
-    "the paper's policy comparison uses pure_pursuit_time).")]
+    "the paper's policy comparison uses pure_pursuit_time).",
+    autocompletion=complete_controllers)]
 Horizons = Annotated[str, typer.Option(
     "--H", help="Rollout horizons in steps, comma-separated (e.g. 5,20,80).")]
 Intervals = Annotated[str, typer.Option(
@@ -170,7 +172,7 @@ def rollout(observers: Observers = "analytic", conditions: Conditions = "nominal
     if quiet:
         return
     title = (f"{mode} rollouts ({seeds_title(seed_set)}, forks from step {warmup} every "
-             f"{stride}, {ep.scenario.name}, {ep.controller} logs, {ep.timing} timing)")
+             f"{stride}, {ep.scenario.name}, {ep.controller_name} logs, {ep.timing} timing)")
     if not full:
         n_cond = len({r["condition"] for r in res.rows})
         where = f"mean over {n_cond} conditions" if n_cond > 1 else next(

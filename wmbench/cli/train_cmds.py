@@ -146,16 +146,29 @@ def train(
     workers: Annotated[int | None, typer.Option(
         "--workers", help="Parallel training processes (default: the global --jobs, else "
         "min(2, cores)).")] = None,
+    policy: Annotated[str | None, typer.Option(
+        "--policy", help="Train behaviour-cloned policies instead ([policy.NAME] of the "
+        "models file, e.g. bc), comma-separated; then `--controller NAME` drives with one."
+    )] = None,
     models_file: ModelsFile = None, scenario: Scenario = None,
     force: Force = False, dry_run: DryRun = False, json: Json = False, csv: Csv = False,
     quiet: Quiet = False,
 ) -> None:
-    """Train learned residual observers in a scenario (cached by checkpoint key)."""
+    """Train learned residual observers (or, with --policy, behaviour-cloned controllers)
+    in a scenario (cached by checkpoint key)."""
     from wmbench import api
     from wmbench.learned.zoo import load_zoo
     from wmbench.runs.execute import make_executor
 
     one_output(json=json, csv=csv)
+    if policy is not None:
+        if model is not None or zoo_group is not None or curriculum is not None \
+                or seed is not None:
+            raise WmbenchError("--policy trains policies only: leave out --model, --zoo, "
+                               "--curriculum and --seed")
+        if models_file is not None:
+            os.environ["WMBENCH_MODELS"] = str(models_file)
+        return _train_policy(policy, scenario, force, dry_run, json, csv, quiet)
     zoo = load_zoo(models_file)
     entries = _entries(zoo, model, zoo_group, curriculum, seed, api.load(scenario))
     if workers is not None and not 1 <= workers <= 64:
@@ -188,6 +201,45 @@ def train(
                          highlight=False)
         if any(r.get("best_is_last") for r in rows):
             stdout.print(LAST_NOTE, style="dim", highlight=False)
+        stderr.print(f"{res.n_cached} cached (cache hit), {res.n_computed} trained "
+                     f"in {res.wall_s:.1f} s", highlight=False)
+
+
+POLICY_CSV = ("policy", "scenario", "key", "status", "expert", "samples", "epochs",
+              "final_loss", "wall_s", "weights_sha256")
+
+
+def _train_policy(names: str, scenario, force: bool, dry_run: bool, json: bool, csv: bool,
+                  quiet: bool) -> None:
+    from wmbench import api
+
+    store = get_store()
+    res = api.train_policy(names, scenario=scenario, store=store, force=force,
+                           dry_run=dry_run, executor=get_executor(),
+                           reporter=RichReporter(quiet or json or csv, warnings=not quiet))
+    if dry_run:
+        return print_plan(res.plan, json, quiet)
+    rows = []
+    for u, s in zip(res.units, res.status, strict=True):
+        man = store.manifest("policy", u.key)
+        rows.append({"policy": u.entry.name, "scenario": u.entry.scenario.name, "key": u.key,
+                     "status": s, "expert": u.entry.expert, "samples": man.get("samples"),
+                     "epochs": u.entry.epochs, "final_loss": man.get("final_loss"),
+                     "wall_s": man.get("wall_s"), "weights_sha256": man.get("weights_sha256")})
+    if json:
+        return emit_json({"policies": rows, "wall_s": round(res.wall_s, 3)})
+    if csv:
+        return emit_records_csv(rows, POLICY_CSV)
+    if not quiet:
+        from wmbench.cli.fit import Column, print_fitted
+
+        print_fitted(escape(f"policies in {store.root}"), [
+            Column("policy", "left", key=True), Column("scenario", "left"),
+            Column("key", "left"), Column("status", "left"), Column("expert", "left"),
+            Column("samples"), Column("final loss")], [
+            [escape(r["policy"]), escape(r["scenario"]), r["key"],
+             f"[{STYLE.get(r['status'], '')}]{r['status']}[/]", r["expert"],
+             str(r["samples"]), fmt(r["final_loss"], 5)] for r in rows])
         stderr.print(f"{res.n_cached} cached (cache hit), {res.n_computed} trained "
                      f"in {res.wall_s:.1f} s", highlight=False)
 

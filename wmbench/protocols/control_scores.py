@@ -124,10 +124,14 @@ def counterfactual_commands(make_controller, est: np.ndarray, target: np.ndarray
     u = np.empty((2 * B, T, n_u))
     goal = np.empty((2 * B, T, 2))
     prev = plant.initial_command(2 * B)
+    target_point = getattr(ctrl, "target_point", None)  # a plug-in may have none: NaN
+    if target_point is None:
+        goal[:] = np.nan
     for k in range(T):
         state, uk = ctrl.act(state, poses[:, k], k)
         u[:, k] = prev = plant.clip(uk, prev)
-        goal[:, k] = ctrl.target_point(state, k)
+        if target_point is not None:
+            goal[:, k] = target_point(state, k)
     return Counterfactual(u[:B], u[B:], goal[:B], goal[B:])
 
 
@@ -258,8 +262,12 @@ def _rms(a: np.ndarray) -> np.ndarray:
 
 
 def replay_control_scores(path: Path, make_controller, est: np.ndarray, target: np.ndarray,
-                          scenario, controller: str, timing: str) -> ReplayControlScores:
+                          scenario, controller: str | None, timing: str
+                          ) -> ReplayControlScores:
     """Every control-oriented score of one replay (see the module docstring).
+
+    ``controller``: the built-in family whose lateral linearization predicts the
+    cross-track (``ctpred``); None (a plug-in controller that names none): NaN.
 
     path: the runs' reference path (B runs); make_controller(rows): the logged episode's
     controller for those runs; scenario: limits, dt, speed and the controller's
@@ -276,12 +284,15 @@ def replay_control_scores(path: Path, make_controller, est: np.ndarray, target: 
         du = command_channels(plant, cf.u_est) - command_channels(plant, cf.u_true)
     goal = np.hypot(*(cf.goal_est - cf.goal_true).transpose(2, 0, 1))
     v_span, w_span = channel_spans(plant, scenario.v_limits, scenario.omega_limits)
-    a_y, a_psi = lateral_gains(controller, scenario.speed,
-                               scenario.controller_kwargs(controller), plant)
     # the quadrotor's predicted error: the collective channel through its vertical loop
     speed, drive = (1.0, du[..., 0]) if quad else (scenario.speed, du[..., 1])
-    num, den = tracking_loop(a_y, a_psi, speed, scenario.dt, timing == "paper")
-    ct = predicted_cross_track(drive, num, den)
+    if controller is None:  # a plug-in controller without a linearization: not predicted
+        ct = np.full(drive.shape, np.nan)
+    else:
+        a_y, a_psi = lateral_gains(controller, scenario.speed,
+                                   scenario.controller_kwargs(controller), plant)
+        num, den = tracking_loop(a_y, a_psi, speed, scenario.dt, timing == "paper")
+        ct = predicted_cross_track(drive, num, den)
     return ReplayControlScores(
         lat_rmse_m=_rms(lat), along_rmse_m=_rms(along), goal_rmse_m=_rms(goal),
         cmd_v_rmse_m_s=_rms(du[..., 0]), cmd_omega_rmse_rad_s=_rms(du[..., 1]),

@@ -45,6 +45,7 @@ from wmbench.store.store import artifact_key
 from wmbench.vocabulary import CONTROLLERS, TIMINGS
 
 if TYPE_CHECKING:
+    from wmbench.controllers.registry import ControllerSpec
     from wmbench.observers.protocol import Observer
     from wmbench.observers.registry import ObserverSpec
     from wmbench.scenario import Scenario
@@ -56,11 +57,16 @@ MAX_SEEDS = 100_000
 @dataclass(frozen=True)
 class Episode:
     """How an episode runs: the scenario (world and task), its length, the timing
-    convention, the controller (default: the scenario's)."""
+    convention, the controller (default: the scenario's).
+
+    ``controller``: a built-in family (a plain string, in every key as it always was) or
+    a plug-in / learned :class:`~wmbench.controllers.registry.ControllerSpec` (a name
+    other than a built-in one is resolved to its spec here; a learned policy's weights
+    are bound from the store by ``wmbench.runs.kinds.policy.bind_controller``)."""
 
     n_steps: int | None = None  # None: the scenario's
     timing: str = "paper"
-    controller: str | None = None  # None: the scenario's default controller
+    controller: str | ControllerSpec | None = None  # None: the scenario's default
     scenario: Scenario = None  # type: ignore[assignment]  # None: the default scenario
 
     def __post_init__(self) -> None:
@@ -76,28 +82,47 @@ class Episode:
             raise WmbenchError(f"episode length must be in 20..100000 steps, got {self.n_steps}")
         if self.timing not in TIMINGS:
             raise WmbenchError(f"unknown timing {self.timing!r}; known: {', '.join(TIMINGS)}")
-        if self.controller not in CONTROLLERS:
-            raise WmbenchError(f"unknown controller {self.controller!r}; "
-                               f"known: {', '.join(CONTROLLERS)}")
         plant = self.scenario.plant
-        if self.controller not in plant.controllers:
+        if isinstance(self.controller, str) and self.controller not in CONTROLLERS:
+            from wmbench.controllers.registry import resolve
+
+            object.__setattr__(self, "controller", resolve(self.controller, self.scenario))
+        if not isinstance(self.controller, str):
+            from wmbench.controllers.registry import check_supports
+
+            check_supports(self.controller, self.scenario)
+        elif self.controller not in plant.controllers:
             raise WmbenchError(f"controller {self.controller!r} does not drive the "
                                f"{plant.kind} plant of scenario {self.scenario.name!r}; its "
                                f"controllers: {', '.join(plant.controllers)}")
 
+    @property
+    def controller_name(self) -> str:
+        """The controller's name (a built-in family, a plug-in's or a policy's name)."""
+        from wmbench.controllers.registry import controller_name
+
+        return controller_name(self.controller)  # type: ignore[arg-type]
+
+    @property
+    def builtin_controller(self) -> bool:
+        return isinstance(self.controller, str)
+
     def to_json(self) -> dict[str, Any]:
-        return {"n_steps": self.n_steps, "timing": self.timing, "controller": self.controller,
+        from wmbench.controllers.registry import controller_json
+
+        return {"n_steps": self.n_steps, "timing": self.timing,
+                "controller": controller_json(self.controller),  # type: ignore[arg-type]
                 "scenario": self.scenario.to_json()}
 
     def label(self) -> str:
         """Short settings label (slots, messages)."""
-        return f"{self.scenario.name}|{self.controller}|{self.timing}|{self.n_steps}"
+        return f"{self.scenario.name}|{self.controller_name}|{self.timing}|{self.n_steps}"
 
     def columns(self) -> dict[str, Any]:
         """The settings every per-run row carries (view columns); a plant other than the
         unicycle adds ``plant`` (a unicycle's rows are as they always were: the views
         give a table without the column the plant ``unicycle``)."""
-        out = {"scenario": self.scenario.name, "controller": self.controller,
+        out = {"scenario": self.scenario.name, "controller": self.controller_name,
                "timing": self.timing, "steps": self.n_steps}
         return out | plant_column(self.scenario)
 
@@ -113,8 +138,8 @@ class Episode:
             out += ["--steps", str(self.n_steps)]
         if self.timing != "paper":
             out += ["--timing", self.timing]
-        if self.controller != sc.controller:
-            out += ["--controller", self.controller]
+        if self.controller_name != sc.controller:
+            out += ["--controller", self.controller_name]
         return out
 
 

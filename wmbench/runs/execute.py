@@ -348,6 +348,29 @@ def preflight(store, units: Sequence) -> None:
         mask[0, j] = True
         u_odo = np.tile(np.array([[1.0, 0.1, 0.0], [0.8, -0.2, 0.0]]), (1, 2))[:, :lay.n_proprio]
         obs.step(state, u_odo, z, mask)
+    preflight_controllers(units)
+
+
+def preflight_controllers(units: Sequence) -> None:
+    """Build every plug-in or learned controller a plan will run on two runs of its
+    scenario's path and check its first init/act (wmbench.controllers.checker): a defect is
+    one line before anything is written."""
+    import numpy as np
+
+    seen: set[str] = set()
+    for u in units:
+        ep = getattr(u, "episode", None)
+        if ep is None and getattr(u, "trajectories", None) is not None:
+            ep = u.trajectories.episode
+        if ep is None or ep.builtin_controller or ep.controller.id in seen:
+            continue
+        seen.add(ep.controller.id)
+        sc = ep.scenario
+        T = ep.n_steps
+        path = sc.make_path(T).take(np.zeros(2, dtype=np.int64))
+        ctrl = sc.make_controller(ep.controller, path, np.full(2, sc.speed), T)
+        pose = sc.plant.start_state(path)
+        ctrl.act(ctrl.init(2), pose, 0)
 
 
 def _compute(store, units, tasks, executor, rep: Reporter, run: Run,

@@ -303,6 +303,25 @@ def train_history(man, lookup):
                     constant={"artifact": man["key"]})
 
 
+POLICY = {"tensor": S, "shape": pa.list_(I64), "values": pa.list_(F64), "artifact": S}
+POLICY_HISTORY = {"epoch": I64, "train_loss": F64, "artifact": S}
+
+
+def policy(man, lookup):
+    if _config(man, "policy-bc") is None:
+        return None
+    return Contract("policy", POLICY, unique=("tensor",), constant={"artifact": man["key"]})
+
+
+def policy_history(man, lookup):
+    cfg = _config(man, "policy-bc")
+    if cfg is None:
+        return None
+    n = _count(_get(cfg, "epochs"), "epochs") + 1
+    return Contract("policy", POLICY_HISTORY, n, unique=("epoch",),
+                    constant={"artifact": man["key"]}, within={"epoch": range(n)})
+
+
 def _rank(man, columns, per_condition: bool = False, unique=("metric",), rows: bool = True):
     cfg = _config(man, "rank")
     if cfg is None:
@@ -372,12 +391,12 @@ CONTRACTS = {
     "dataset": dataset, "checkpoint": checkpoint, "train_history": train_history,
     "rank": rank, "rank_conditions": rank_conditions, "rank_replicates": rank_replicates,
     "rank_resamples": rank_resamples, "log": log, "logreplay": logreplay,
-    "logreplay_steps": logreplay_steps,
+    "logreplay_steps": logreplay_steps, "policy": policy, "policy_history": policy_history,
 }
 # kind -> the kind its key hashes under (companion tables share their unit's key)
 KEY_KIND = {"closedloop_steps": "closedloop", "replay_steps": "replay",
             "errorshape_steps": "errorshape", "train_history": "checkpoint",
             "rank_conditions": "rank", "rank_replicates": "rank", "rank_resamples": "rank",
-            "logreplay_steps": "logreplay"}
+            "logreplay_steps": "logreplay", "policy_history": "policy"}
 for _kind, _fn in CONTRACTS.items():
     register_contract(_kind, _fn, KEY_KIND.get(_kind, _kind))

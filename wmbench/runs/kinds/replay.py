@@ -150,6 +150,18 @@ def _control_scores(lg: LogArrays, ep, est: np.ndarray):
     sc = ep.scenario
     T = lg.u_odo.shape[1]
     path = sc.make_path(T, overrides=lg.path)
+    if not ep.builtin_controller:  # a plug-in or learned controller (its spec)
+        from wmbench.observers.registry import load_entry
+
+        spec = ep.controller
+        family = getattr(load_entry(spec.entry), "linearized_as", None)
+
+        def controller(rows):
+            return sc.make_controller(spec, path.take(rows), lg.speed[rows], T)
+
+        return replay_control_scores(path, controller, est, lg.target, sc,
+                                     family if family in sc.plant.controllers else None,
+                                     ep.timing)
     kw = sc.controller_kwargs(ep.controller)
 
     def controller(rows):
