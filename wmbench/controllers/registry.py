@@ -84,6 +84,9 @@ class ControllerSpec:
 
         return hashlib.sha256(canonical_json(self.identity()).encode()).hexdigest()[:12]
 
+    def __hash__(self) -> int:  # kwargs is a dict: hash what the keys hash
+        return hash(self.id)
+
     def bound(self, weights: str, params: Any) -> ControllerSpec:
         return dataclasses.replace(self, weights=weights, params=params)
 
