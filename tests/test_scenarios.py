@@ -284,7 +284,8 @@ def test_the_paths_own_yaw_rate_is_checked_for_the_time_indexed_controllers():
 
 def test_unknown_scenario_name_lists_the_known_ones():
     with pytest.raises(WmbenchError, match="unknown scenario 'moon'; known: car, closed-lap, "
-                                           "figure8-fast, paper, paper-kanayama, quadrotor, "
+                                           "figure8-fast, paper, paper-bc, paper-kanayama, "
+                                           "quadrotor, "
                                            "racetrack"):
         load_scenario("moon")
     with pytest.raises(WmbenchError, match="scenario file not found"):

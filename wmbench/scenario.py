@@ -317,6 +317,32 @@ def _known(t: dict, allowed, where: str) -> None:
                            f"(known: {', '.join(sorted(allowed))})")
 
 
+def _plug_in_name(name: str) -> bool:
+    """A name a scenario's controller.default may give besides the plant's families:
+    ``module:Class(...)``, a ``[policy.*]`` of the models file or an entry point of
+    ``wmbench.controllers`` (their code is loaded only when an episode uses them)."""
+    if not name.strip() or len(name) > 4096 or not name.isprintable():
+        return False
+    if ":" in name.partition("(")[0]:
+        return True
+    from wmbench.config import find_config
+
+    try:
+        policies = read_toml(find_config("models.toml", env="WMBENCH_MODELS").path,
+                             "models file").get("policy") or {}
+    except WmbenchError:
+        policies = {}
+    if isinstance(policies, dict) and name in policies:
+        return True
+    import importlib.metadata
+
+    try:
+        return any(ep.name == name for ep in
+                   importlib.metadata.entry_points(group="wmbench.controllers"))
+    except Exception:
+        return False
+
+
 def _choice(where: str, v: Any, allowed: tuple[str, ...]) -> str:
     if v not in allowed:
         raise WmbenchError(f"{where} must be one of {', '.join(allowed)}, got {v!r}")
@@ -380,14 +406,15 @@ def parse_scenario(raw: dict[str, Any], source: str = "<scenario>",
     ctl = dict(_table(raw, "controller", where))
     families = tuple(plant.controllers)
     default = ctl.pop("default", plant.default_controller)
-    if isinstance(default, str) and default.strip() and default not in CONTROLLERS:
+    if isinstance(default, str) and default not in CONTROLLERS and _plug_in_name(default):
         # a plug-in or learned controller (module:Class(...), an entry point, a policy of
         # configs/models.toml): resolved, fingerprinted and checked when an episode uses it
-        # (wmbench.controllers.registry); only its spelling is checked here
-        if len(default) > 4096 or not default.isprintable():
-            raise WmbenchError(f"{where}: controller.default must be a controller name")
-    else:
-        default = _choice(f"{where}: controller.default", default, families)
+        # (wmbench.controllers.registry)
+        pass
+    elif default not in families:
+        raise WmbenchError(f"{where}: controller.default must be one of {', '.join(families)}"
+                           f", a learned policy ([policy.*] of models.toml), a controller "
+                           f"plug-in's name or module:Class(...), got {default!r}")
     _known(ctl, families, f"{where} [controller]")
     cparams: dict[str, dict[str, Any]] = {}
     for fam, defaults in plant.controllers.items():

@@ -155,7 +155,8 @@ def rollout(observers: Observers = "analytic", conditions: Conditions = "nominal
     horizons = parse_horizons(H, ep.n_steps, warmup)
     intervals = parse_intervals(k)
     kw = run_kwargs(quiet, json or csv)
-    if mode == "policy" and ep.controller != "pure_pursuit_time" and not dry_run:
+    if mode == "policy" and ep.builtin_controller and ep.controller != "pure_pursuit_time" \
+            and not dry_run:
         kw["reporter"].note("note: policy rollouts drive the time-indexed pure pursuit; the "
                             "paper also generates the trajectories with it (--controller "
                             "pure_pursuit_time)")

@@ -45,8 +45,17 @@ INTEGER_PARAMS = ("dropout_len", "dropout_period", "n_landmarks")
 
 
 def expert_controller(scenario) -> str:
-    """The controller that drives a scenario's expert trajectories (its default one)."""
-    return scenario.controller
+    """The controller that drives a scenario's expert trajectories (its default one; for a
+    scenario driven by a learned policy, the policy's own expert, the built-in controller
+    it imitates; for a plug-in controller, the plant's default)."""
+    if scenario.controller in scenario.plant.controllers:
+        return scenario.controller
+    from wmbench.learned.policy import load_policies
+
+    table = load_policies().get(scenario.controller)
+    expert = table.get("expert", "kanayama") if table is not None else None
+    return expert if expert in scenario.plant.controllers else \
+        scenario.plant.default_controller
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from wmbench.errors import WmbenchError
 from wmbench.observers.protocol import Observer, ObserverContext, State, concat_states, take_state
 from wmbench.protocols.replay import run_observer
 from wmbench.sim.geometry import wrap
@@ -171,6 +172,9 @@ class PolicyPlant:
     plant: the plant (None: the unicycle); law: the policy law's keyword arguments;
     u_cmd (B, T, u): the logged commands (a rate-limited plant's rollout starts from the
     fork step's); dead (B, T): the logged plant had crashed before the step.
+    policy: the episode's own time-indexed law when its controller is a plug-in or
+    learned one (``policy(rows (n, r), pose (n, n_x)) -> u (n, n_u)``, its reference rows
+    in ``goals``); None: the plant's law.
     """
 
     states: np.ndarray
@@ -188,15 +192,21 @@ class PolicyPlant:
     law: dict[str, Any] | None = None
     u_cmd: np.ndarray | None = None
     dead: np.ndarray | None = None
+    policy: Any = None
 
     @classmethod
     def build(cls, states: np.ndarray, path: dict[str, np.ndarray], v_cmd: np.ndarray,
               params: dict[str, np.ndarray], odo_noise: np.ndarray, scenario,
               timing: str = "paper", sensing: Sensing | None = None,
-              u_cmd: np.ndarray | None = None, dead: np.ndarray | None = None
-              ) -> PolicyPlant:
+              u_cmd: np.ndarray | None = None, dead: np.ndarray | None = None,
+              controller: Any = None) -> PolicyPlant:
         """From the logged states (B, >= T, n), the runs' path parameters (each (B,)) and
-        speed (B,) m/s under ``scenario``; T is the episode length, that of ``odo_noise``."""
+        speed (B,) m/s under ``scenario``; T is the episode length, that of ``odo_noise``.
+
+        ``controller``: the episode's controller when it is a plug-in or learned one (a
+        ControllerSpec): the forks are then driven by its own time-indexed law
+        (``policy_reference()`` (B, T, r) and ``policy_law(rows, pose)``), which it must
+        offer; a built-in name (or None) keeps the plant's law."""
         if timing not in TIMINGS:
             raise ValueError(f"unknown timing {timing!r}")
         T = odo_noise.shape[1]
@@ -205,14 +215,26 @@ class PolicyPlant:
         v_cmd = np.asarray(v_cmd, dtype=float)
         plant = scenario.plant
         kw = scenario.controller_kwargs(plant.policy_controller)
-        goals = plant.policy_reference(scenario.make_path(T, overrides=path), v_cmd, T, kw)
+        policy = None
+        if controller is not None and not isinstance(controller, str):
+            ctrl = scenario.make_controller(controller, scenario.make_path(T, overrides=path),
+                                            v_cmd, T)
+            if not (callable(getattr(ctrl, "policy_reference", None))
+                    and callable(getattr(ctrl, "policy_law", None))):
+                raise WmbenchError(
+                    f"controller {controller.name!r} has no time-indexed law "
+                    "(policy_reference() and policy_law(rows, pose)): policy-coupled "
+                    "rollouts need one (docs/controllers.md)")
+            goals, policy = ctrl.policy_reference(), ctrl.policy_law
+        else:
+            goals = plant.policy_reference(scenario.make_path(T, overrides=path), v_cmd, T, kw)
         return cls(states=states, goals=goals, v_cmd=v_cmd,
                    params={p: np.asarray(params[p], dtype=float) for p in plant.proprio_axes},
                    odo_noise=odo_noise, timing=timing,
                    lookahead=float(kw.get("lookahead", 0.8)),
                    dt=scenario.dt, v_limits=scenario.v_limits,
                    omega_limits=scenario.omega_limits, sensing=sensing, plant=plant, law=kw,
-                   u_cmd=u_cmd, dead=dead)
+                   u_cmd=u_cmd, dead=dead, policy=policy)
 
 
 # ---------------------------------------------------------------------------- forks
@@ -454,7 +476,8 @@ def policy_rollouts(obs: Observer, pose0: np.ndarray, ctx: ObserverContext,
             params = {p: v[:n] for p, v in params.items()}
         # The plant's time-indexed policy law on its reference for log step t + h (the
         # unicycle's: the time-indexed pure pursuit's steering law on its goal).
-        u = robot.clip(robot.policy_law(goals[:, h], seen, v_cmd, law), u_prev)
+        u = robot.clip(robot.policy_law(goals[:, h], seen, v_cmd, law) if plant.policy is None
+                       else plant.policy(goals[:, h], seen), u_prev)
         uo = robot.proprioception(s, u, plant.dt, params, plant.odo_noise[run, t + h], dead)
         s_next = robot.step(s, u, plant.dt)
         if dead is not None:

@@ -87,7 +87,7 @@ def build_generalization(store, g: Generalization) -> Report:
                  f"training seed {g.training_seed}, {g.seeds} evaluation seeds")
     specs = claims(g)
     for name in g.scenarios:
-        ctx = ScenarioContext(g, name)
+        ctx = ScenarioContext(g, name, store)
         d = ScenarioData(store, ctx)
         sc = ctx.scenario
         sec = Section(Design(name, g.seeds, (g.training_seed,), None,
@@ -115,6 +115,13 @@ def build_generalization(store, g: Generalization) -> Report:
                                "Top: pooled Spearman ρ" + (f", whiskers: {INTERVAL_LABEL}"
                                                            if boot else "")
                                + "; bottom: top-1 failures.", ks.unit.cli().text(), [ks.key]))
+        if g.policy_selection:  # replay vs measured vs policy-coupled rollouts
+            pol = d.rank("policy")
+            sec.tables.append(Table(
+                "policy", "Replay vs rollouts vs policy-coupled rollouts "
+                f"(driven by {sc.controller})", RANK_COLS,
+                _rank_rows(pol, list(g.policy_selection), with_ci=True),
+                pol.unit.cli().text(), _interval_note(g.seed_bootstrap_rest), [pol.key]))
         if g.proxies is not None:
             from wmbench.report.build import proxy_section
 

@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 STAGES = ("models", "eval", "proxies", "rank")
 FIELDS = {"description", "scenarios", "seeds", "training_seed", "timing", "observers",
           "conditions", "selection", "compare", "ksweep_H", "ksweep_k", "boot", "perm",
-          "boot_seed", "seed_bootstrap", "seed_bootstrap_rest"}
+          "boot_seed", "seed_bootstrap", "seed_bootstrap_rest", "policy_selection"}
 
 
 @dataclass(frozen=True)
@@ -64,14 +64,22 @@ class Generalization:
     seed_bootstrap: int
     seed_bootstrap_rest: int
     proxies: ProxySpec | None = None  # [proxies]: the leaderboard in every scenario
+    # replay vs measured vs policy-coupled rollouts (driven by the scenario's own controller,
+    # paper-bc's learned policy included): a rank table of its own, none when empty
+    policy_selection: tuple[str, ...] = ()
 
     def rank_specs(self) -> list[RankSpec]:
-        """The rank tables of each scenario: the selection scores and the k sweep."""
-        return [RankSpec("selection", self.selection, compare=self.compare,
-                         seed_bootstrap=self.seed_bootstrap),
-                RankSpec("ksweep", tuple(f"rollout_pos_H{self.ksweep_H}_k{k}"
-                                         for k in self.ksweep_k),
-                         seed_bootstrap=self.seed_bootstrap_rest)]
+        """The rank tables of each scenario: the selection scores, the k sweep and, when
+        the study lists them, the policy-coupled comparison."""
+        out = [RankSpec("selection", self.selection, compare=self.compare,
+                        seed_bootstrap=self.seed_bootstrap),
+               RankSpec("ksweep", tuple(f"rollout_pos_H{self.ksweep_H}_k{k}"
+                                        for k in self.ksweep_k),
+                        seed_bootstrap=self.seed_bootstrap_rest)]
+        if self.policy_selection:
+            out.append(RankSpec("policy", self.policy_selection,
+                                seed_bootstrap=self.seed_bootstrap_rest, claims=False))
+        return out
 
 
 def is_generalization(path: str | Path) -> bool:
@@ -110,7 +118,8 @@ def load_generalization(path: str | Path | None = None) -> Generalization:
             boot=int(t.get("boot", 10000)), perm=int(t.get("perm", 10000)),
             boot_seed=int(t.get("boot_seed", 0)),
             seed_bootstrap=int(t.get("seed_bootstrap", 1000)),
-            seed_bootstrap_rest=int(t.get("seed_bootstrap_rest", 200)))
+            seed_bootstrap_rest=int(t.get("seed_bootstrap_rest", 200)),
+            policy_selection=tuple(str(m) for m in t.get("policy_selection", [])))
     except KeyError as e:
         raise WmbenchError(f"{path}: [generalization] lacks {e}") from None
     except (TypeError, ValueError) as e:
@@ -139,6 +148,8 @@ class ScenarioContext:
 
     g: Generalization
     name: str
+    store: Store | None = None  # where a learned controller's weights are read from
+    lenient: bool = False  # a dry run: a learned controller not trained yet stays unbound
 
     def __post_init__(self) -> None:
         from wmbench.scenario import load_scenario
@@ -152,9 +163,32 @@ class ScenarioContext:
         return seed_range(self.g.seeds)
 
     def ep(self) -> Episode:
+        """The scenario's episode; a learned controller (paper-bc's ``bc``) with its
+        weights bound from the store (one error naming `wmbench train --policy` when it is
+        not trained there: the study's models step trains it)."""
         from wmbench.runs.base import Episode
 
-        return Episode(timing=self.g.timing, scenario=self.scenario)
+        ep = Episode(timing=self.g.timing, scenario=self.scenario)
+        if ep.builtin_controller or self.store is None:
+            return ep
+        from wmbench.runs.kinds.policy import bind_controller
+
+        try:
+            return bind_controller(self.store, ep)
+        except WmbenchError:
+            if self.lenient:  # planned before its models step trained it: keys unknown yet
+                return ep
+            raise
+
+    def policy_units(self) -> list:
+        """The scenario's learned controller, a unit of its models step (none for a
+        built-in or plug-in controller)."""
+        from wmbench.runs.base import Episode
+        from wmbench.runs.kinds.policy import PolicyUnit
+
+        ep = Episode(timing=self.g.timing, scenario=self.scenario)
+        spec = ep.controller
+        return [] if isinstance(spec, str) or spec.policy is None else [PolicyUnit(spec.policy)]
 
     def specs(self, spec: str | None = None) -> list[ObserverSpec]:
         """The observers of the study (or ``spec``) at its training seed, in this scenario."""
@@ -177,7 +211,8 @@ class ScenarioContext:
         from wmbench.runs.kinds.learned import CheckpointUnit
 
         if stage == "models":
-            return dedupe(CheckpointUnit(s.model) for s in self.specs() if s.model is not None)
+            return dedupe([*self.policy_units(), *(CheckpointUnit(s.model) for s in self.specs()
+                                                   if s.model is not None)])
         specs, cs, S, ep = self.specs(), self.conds(), self.seed_set, self.ep()
         if stage == "proxies":
             from wmbench.runs.kinds import metric_needs
@@ -192,6 +227,11 @@ class ScenarioContext:
         grid = [(self.g.ksweep_H, None if k == "inf" else int(k)) for k in self.g.ksweep_k]
         out = [*requests.replays(specs, cs, S, ep), *requests.closedloops(specs, cs, S, ep),
                *requests.rollouts(specs, cs, S, ep, grid)]
+        if self.g.policy_selection:  # its policy-coupled rollouts (and anything else it reads)
+            from wmbench.runs.kinds import get_metric, metric_needs
+
+            out += [n.unit for m in self.g.policy_selection
+                    for n in metric_needs(get_metric(m), specs, cs, S, ep)]
         return dedupe(out)
 
     def proxies(self, store: Store) -> ProxyRun:
@@ -245,12 +285,15 @@ def run_generalization(store: Store, g: Generalization, stages: list[str],
     unknown = [s for s in stages if s not in STAGES]
     if unknown:
         raise WmbenchError(f"unknown stage(s) {unknown}; known: {', '.join(STAGES)}")
-    ctxs = [ScenarioContext(g, s) for s in g.scenarios]
     runner = runner or Runner(store, executor, rep or SILENT, budget, say)
+    ctxs = [ScenarioContext(g, s, store, lenient=runner.dry_run) for s in g.scenarios]
     name = "generalization"
     if "models" in stages:
         models = [u for c in ctxs for u in c.units("models")]
-        runner.step(name, "models", lambda: runner.compute(models, kinds_in("models")), key="models")
+        # a learned controller's training trajectories are made in this step too
+        kinds = (*kinds_in("models"), "trajectories") if any(
+            u.kind == "policy" for u in models) else kinds_in("models")
+        runner.step(name, "models", lambda: runner.compute(models, kinds), key="models")
     evals = [s for s in ("eval", "proxies") if s in stages]
     if evals:  # one plan: the leaderboard's inputs mostly are the protocols' units
         units = dedupe(u for c in ctxs for s in evals for u in c.units(s))

@@ -87,7 +87,10 @@ class RolloutUnit(UnitBase):
                "observer": self.observer.identity(), "mode": self.mode, "H": int(self.H),
                "k": k_label(self.k), "warmup": int(self.warmup), "stride": int(self.stride)}
         if self.mode == "policy":  # the plant's time-indexed law (the unicycle's: POLICY_CONTROLLER)
-            cfg["controller"] = self.trajectories.episode.scenario.plant.policy_controller
+            ep = self.trajectories.episode
+            cfg["controller"] = ep.scenario.plant.policy_controller if ep.builtin_controller \
+                else ep.controller_name  # a plug-in's or a policy's own law (its identity:
+            # the episode's)
         return cfg
 
     @property
@@ -244,7 +247,8 @@ def _policy_plant(lg: LogArrays, trajs: Sequence[Part], with_sensing: bool = Fal
             raise WmbenchError("the regenerated sensing noise does not reproduce the trajectory "
                                "logs; resimulate them with --force")
     return PolicyPlant.build(lg.states, lg.path, lg.speed, world.params, world.odo_noise,
-                             ep.scenario, ep.timing, sensing, lg.u_cmd, lg.dead)
+                             ep.scenario, ep.timing, sensing, lg.u_cmd, lg.dead,
+                             controller=None if ep.builtin_controller else ep.controller)
 
 
 
