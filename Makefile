@@ -53,7 +53,7 @@ clean-store: install
 paper models eval rank report: install
 	$(PAPER) $@
 
-# The paper's selection question on four scenarios (configs/generalization.toml).
+# The paper's selection question on five scenarios (paper-bc: under the behaviour-cloned policy) (configs/generalization.toml).
 generalization: install
 	$(WM) --jobs $(JOBS) study run configs/generalization.toml
 	$(WM) --jobs $(JOBS) report --study configs/generalization.toml --out report/generalization

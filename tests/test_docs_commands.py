@@ -44,7 +44,7 @@ SKIP: dict[str, str] = {
                   "its steps on a mini study)",
     "DESIGN=paper make paper": "the paper's design, tens of minutes",
     "SEEDS=50 make paper": "the whole study, tens of minutes",
-    "make generalization": "four scenarios' studies, tens of minutes",
+    "make generalization": "five scenarios' studies, tens of minutes",
     "make test": "the test suite itself",
     ". .venv/bin/activate": "this test puts the venv's bin first on PATH",
     "wmbench train --zoo paper": "trains 23 models (minutes; --dry-run below does run)",

@@ -305,18 +305,24 @@ def train(entries: Sequence, *, store=None, force: bool = False, dry_run: bool =
     return _result(st, t, run, pl)
 
 
-def train_policy(names: str | Sequence[str], *, scenario=None, store=None,
-                 force: bool = False, dry_run: bool = False, executor=None,
+def train_policy(names: str | Sequence[str], *, scenario=None, models_file=None,
+                 store=None, force: bool = False, dry_run: bool = False, executor=None,
                  reporter: Reporter = SILENT) -> Result:
-    """Train behaviour-cloned policies (``[policy.NAME]`` of configs/models.toml) in a
-    scenario, with the expert trajectories they need; cached by key."""
-    from wmbench.learned.policy import policy_entry
+    """Train behaviour-cloned policies (``[policy.NAME]`` of configs/models.toml, or of
+    ``models_file``) in a scenario, with the expert trajectories they need; cached by key.
+    (``--controller NAME`` reads the default models file: a policy of another file drives
+    only through the API, ``Episode(controller=ControllerSpec(...))``.)"""
+    from wmbench.learned.policy import load_policies, policy_entry
     from wmbench.runs.base import dedupe
     from wmbench.runs.kinds.policy import PolicyUnit
 
     st = open_store(store)
     sc = load(scenario)
-    targets = dedupe(PolicyUnit(policy_entry(n, sc)) for n in _names(names))
+    tables = load_policies(models_file)
+    for n in _names(names):
+        if n not in tables:
+            raise WmbenchError(f"unknown policy {n!r}; known: {', '.join(tables) or 'none'}")
+    targets = dedupe(PolicyUnit(policy_entry(n, sc, tables[n])) for n in _names(names))
     t, run, pl = _run(st, targets, force, ("policy", "trajectories"), dry_run, executor,
                       reporter, DEFAULT_BUDGET)
     return _result(st, t, run, pl)

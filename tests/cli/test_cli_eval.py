@@ -97,7 +97,7 @@ def test_traces_and_artifacts_commands(tmp_path):
     (["closedloop", "--seeds", "5-2"], "runs backwards"),
     (["closedloop", "--seeds", "0-9,x"], "--seeds: expected a count N"),
     (["closedloop", "--timing", "late"], "'late' is not one of 'paper', 'causal'"),
-    (["closedloop", "--controller", "mpc"], "'mpc' is not one of 'pure_pursuit'"),
+    (["closedloop", "--controller", "mpc"], "unknown controller 'mpc'; known: pure_pursuit"),
     (["closedloop", "-c", "dropout_len=34", "--steps", "30"], "dropout_len (34) must be shorter"),
     (["replay", "-o", "nope:Thing"], "cannot load observer 'nope:Thing'"),
     (["artifacts", "show", "0000"], "no artifact with key '0000'"),

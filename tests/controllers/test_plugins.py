@@ -118,3 +118,18 @@ def test_a_scenario_may_name_a_plug_in_controller(tmp_path):
     sc = load_scenario(str(p))
     ep = Episode(scenario=sc)
     assert isinstance(ep.controller, ControllerSpec) and ep.controller.kwargs == {"lead": 4}
+
+
+@pytest.mark.parametrize("name, words", [
+    ("nope:Thing", "cannot load controller 'nope:Thing': ModuleNotFoundError"),
+    ("os:system", "is not a controller class"),
+    ("mpc", "unknown controller 'mpc'"),
+    ("plugin_ctrl:Tracker(1)", "controller 'plugin_ctrl:Tracker(1)': bad keyword arguments"),
+])
+def test_bad_controller_names_are_one_error_line(tmp_path, name, words):
+    from tests.cliutil import artifacts, one_error_line
+
+    store = tmp_path / "s"
+    r = wm(store, "closedloop", "-o", "ekf", "-c", "nominal", "--controller", name)
+    assert words in one_error_line(r)
+    assert not store.exists() or [a for a in artifacts(store) if a.endswith(".parquet")] == []

@@ -166,9 +166,7 @@ def train(
                 or seed is not None:
             raise WmbenchError("--policy trains policies only: leave out --model, --zoo, "
                                "--curriculum and --seed")
-        if models_file is not None:
-            os.environ["WMBENCH_MODELS"] = str(models_file)
-        return _train_policy(policy, scenario, force, dry_run, json, csv, quiet)
+        return _train_policy(policy, scenario, models_file, force, dry_run, json, csv, quiet)
     zoo = load_zoo(models_file)
     entries = _entries(zoo, model, zoo_group, curriculum, seed, api.load(scenario))
     if workers is not None and not 1 <= workers <= 64:
@@ -209,12 +207,13 @@ POLICY_CSV = ("policy", "scenario", "key", "status", "expert", "samples", "epoch
               "final_loss", "wall_s", "weights_sha256")
 
 
-def _train_policy(names: str, scenario, force: bool, dry_run: bool, json: bool, csv: bool,
-                  quiet: bool) -> None:
+def _train_policy(names: str, scenario, models_file, force: bool, dry_run: bool, json: bool,
+                  csv: bool, quiet: bool) -> None:
     from wmbench import api
 
     store = get_store()
-    res = api.train_policy(names, scenario=scenario, store=store, force=force,
+    res = api.train_policy(names, scenario=scenario, models_file=models_file, store=store,
+                           force=force,
                            dry_run=dry_run, executor=get_executor(),
                            reporter=RichReporter(quiet or json or csv, warnings=not quiet))
     if dry_run:

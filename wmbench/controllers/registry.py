@@ -236,6 +236,19 @@ def known_names() -> list[str]:
 
 def resolve(name: str, scenario: Scenario | None = None) -> str | ControllerSpec:
     """A controller name -> the built-in name itself, or a plug-in / learned spec."""
+    try:
+        return _resolve(name, scenario)
+    except WmbenchError as e:  # the observers' parser and loader name an "observer"
+        msg = str(e)
+        for a, b in (("cannot load observer", "cannot load controller"),
+                     ("observer ", "controller ")):
+            if msg.startswith(a):
+                raise WmbenchError(b + msg[len(a):] if a.endswith(" ") else
+                                   msg.replace(a, b, 1)) from None
+        raise
+
+
+def _resolve(name: str, scenario: Scenario | None) -> str | ControllerSpec:
     name = name.strip()
     if name in CONTROLLERS:
         return name

@@ -188,7 +188,8 @@ class ScenarioContext:
 
         ep = Episode(timing=self.g.timing, scenario=self.scenario)
         spec = ep.controller
-        return [] if isinstance(spec, str) or spec.policy is None else [PolicyUnit(spec.policy)]
+        return [] if isinstance(spec, str) or spec is None or spec.policy is None \
+            else [PolicyUnit(spec.policy)]
 
     def specs(self, spec: str | None = None) -> list[ObserverSpec]:
         """The observers of the study (or ``spec``) at its training seed, in this scenario."""
