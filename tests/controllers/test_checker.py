@@ -72,3 +72,9 @@ def test_run_checks_takes_a_spec_in_another_scenario():
     sc = load_scenario("paper-kanayama")
     rs = run_checks(Episode(controller="plugin_ctrl:Tracker", scenario=sc).controller, sc)
     assert all(r.ok for r in rs)
+
+
+def test_check_needs_observers_or_a_controller(tmp_path):
+    assert "give observers or --controller" in one_error_line(wm(tmp_path / "s", "check"))
+    r = wm(tmp_path / "s", "check", "ekf", "--controller", "kanayama")
+    assert "give observers or --controller" in one_error_line(r)
