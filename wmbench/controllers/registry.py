@@ -95,8 +95,9 @@ class ControllerSpec:
         from wmbench.controllers.checker import guard
 
         if self.policy is not None and self.params is None:
-            raise WmbenchError(f"controller {self.name!r}: its policy is not trained in this "
-                               f"store; run `{self.policy.train_command()}` first")
+            raise WmbenchError(f"controller {self.name!r}: no weights bound (train it with "
+                               f"`{self.policy.train_command()}`, and build the episode with "
+                               "wmbench.api.episode(..., store=STORE))")
         factory = check_controller_entry(load_entry(self.entry), self.entry, self.name)
         kwargs = dict(self.kwargs)
         if self.params is not None:

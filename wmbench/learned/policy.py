@@ -121,14 +121,14 @@ def policy_entry(name: str, scenario: Scenario, table: dict[str, Any] | None = N
             raise WmbenchError(f"{w} {k} must be a finite number >= 0, got {v!r}")
         return float(v)
 
+    if "kanayama" not in scenario.plant.controllers:
+        raise WmbenchError(f"policy {name!r}: its features read the Kanayama reference, which "
+                           f"the {scenario.plant.kind} plant of scenario {scenario.name!r} has not")
     expert = t.get("expert", "kanayama")
     if expert not in scenario.plant.controllers:
         raise WmbenchError(f"{w} expert must be a built-in controller of the "
                            f"{scenario.plant.kind} plant ({', '.join(scenario.plant.controllers)})"
                            f", got {expert!r}")
-    if "kanayama" not in scenario.plant.controllers:
-        raise WmbenchError(f"policy {name!r}: its features read the Kanayama reference, which "
-                           f"the {scenario.plant.kind} plant of scenario {scenario.name!r} has not")
     conds = t.get("conditions", ["nominal", "compound"])
     if isinstance(conds, str):
         conds = [conds]
@@ -355,6 +355,10 @@ class PolicyProvider:
             from wmbench.scenario import load_scenario
 
             scenario = load_scenario()
+        if scenario.plant.kind not in BCPolicy.plants:
+            raise WmbenchError(f"controller {name!r} does not drive the {scenario.plant.kind} "
+                               f"plant of scenario {scenario.name!r} (it drives: "
+                               f"{', '.join(BCPolicy.plants)})")
         entry = policy_entry(name, scenario, tables[name])
         return ControllerSpec(name=name, entry=ENTRY, kwargs={},
                               version=code_version(BCPolicy),
