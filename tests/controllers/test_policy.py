@@ -109,3 +109,20 @@ def test_bad_policy_tables_are_one_error(tmp_path, monkeypatch):
     r = wm(tmp_path / "s", "train", "--policy", "nope")
     assert "unknown policy 'nope'" in one_error_line(r)
     assert not (tmp_path / "s" / "policy").exists()
+
+
+def test_chunked_closed_loops_under_the_policy_write_the_same_bytes(tmp_path, models):
+    import shutil
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert wm(a, "train", "--policy", "tiny", "-q").exit_code == 0
+    shutil.copytree(a, b)
+    args = ["closedloop", "-o", "dr,ekf", "-c", "nominal", "--seeds", "40", "--controller",
+            "tiny", "-q"]
+    assert wm(a, *args).exit_code == 0
+    assert wm(b, "--max-memory", "16M", *args).exit_code == 0  # in seed chunks
+    files = sorted(p.name for p in (a / "closedloop").glob("*.parquet"))
+    assert len(files) == 2
+    assert files == sorted(p.name for p in (b / "closedloop").glob("*.parquet"))
+    for f in files:
+        assert (a / "closedloop" / f).read_bytes() == (b / "closedloop" / f).read_bytes()
