@@ -234,7 +234,7 @@ class _Runs:
         loop = self.loop
         if self._ctrl is None:
             ep = self.cfg.episode
-            self._ctrl = self.cfg.scenario.make_controller(str(ep.controller), loop.path,
+            self._ctrl = self.cfg.scenario.make_controller(ep.controller, loop.path,
                                                            loop.v_cmd, loop.n_steps)
             self._cstate = self._ctrl.init(self.B)
         if self._expert is None or self._expert[0] != loop.k:
