@@ -27,8 +27,6 @@ object with ``init(B) -> state`` (a dict of arrays, batch axis first) and
 from __future__ import annotations
 
 import dataclasses
-import functools
-import hashlib
 import importlib.metadata
 import inspect
 import threading
@@ -37,6 +35,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from wmbench.errors import WmbenchError
 from wmbench.observers.registry import (
+    PluginIdentity,
     _first_line,
     canonical_name,
     code_version,
@@ -52,7 +51,7 @@ ENTRY_POINT_GROUP = "wmbench.controllers"
 
 
 @dataclass(frozen=True)
-class ControllerSpec:
+class ControllerSpec(PluginIdentity):
     """How to build a plug-in or learned controller, and what identifies its numbers.
 
     ``version``: the code fingerprint; ``policy``: a learned policy's entry (its checkpoint
@@ -70,19 +69,9 @@ class ControllerSpec:
     weights: str | None = None
     params: Any = field(default=None, compare=False, repr=False)
 
-    def identity(self) -> dict[str, Any]:
-        """What artifact keys hash: name, entry, kwargs, code fingerprint, bound weights."""
-        out: dict[str, Any] = {"name": self.name, "entry": self.entry,
-                               "kwargs": self.kwargs, "version": self.version}
-        if self.policy is not None or self.weights is not None:
-            out["weights"] = self.weights
-        return out
-
-    @functools.cached_property
-    def id(self) -> str:
-        from wmbench.config import canonical_json
-
-        return hashlib.sha256(canonical_json(self.identity()).encode()).hexdigest()[:12]
+    @property
+    def learned_part(self) -> Any:
+        return self.policy
 
     def __hash__(self) -> int:  # kwargs is a dict: hash what the keys hash
         return hash(self.id)

@@ -19,13 +19,12 @@ actionable message:
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from wmbench.config import load_conditions
-from wmbench.observers.testing import CheckResult
+from wmbench.observers.testing import CheckResult, run_named_checks
 from wmbench.protocols.episode import run_episodes
 from wmbench.sim.noise import draw_world
 
@@ -51,7 +50,6 @@ def run_checks(spec, scenario: Scenario | None = None, n_runs: int = 4, n_steps:
     v_cmd = world.v_cmd
     m = sc.plant.layout.n_control
     B, T = n_runs, n_steps
-    results: list[CheckResult] = []
 
     def build(rows: np.ndarray):
         if isinstance(spec, str):
@@ -131,29 +129,10 @@ def run_checks(spec, scenario: Scenario | None = None, n_runs: int = 4, n_steps:
         return None if np.allclose(u, us[0][sub], atol=atol, rtol=0) else \
             "a run's commands depend on the other runs in its batch (no batch statistics)"
 
-    def check(name: str, fn: Callable[[], str | None]) -> bool:
-        try:
-            why = fn()
-        except KeyboardInterrupt:
-            raise
-        except BaseException as e:
-            why = f"raised {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
-        results.append(CheckResult(name, why is None, why or ""))
-        return why is None
-
     steps = [("state", state), ("shapes", shapes), ("finite", finite),
              ("no_mutation", no_mutation), ("deterministic", deterministic),
              ("batch_invariance", batch_invariance)]
-    ok, failed = True, ""
-    for name, fn in steps:
-        if not ok:
-            results.append(CheckResult(name, False, f"not run: {failed} failed first",
-                                       skipped=True))
-            continue
-        passed = check(name, fn)
-        ok = passed or name not in ("state", "shapes", "finite")
-        failed = failed if passed else name
-    return results
+    return run_named_checks(steps)
 
 
 def check_controller(spec, scenario: Scenario | None = None) -> None:

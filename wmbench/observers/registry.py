@@ -47,8 +47,40 @@ if TYPE_CHECKING:
 ENTRY_POINT_GROUP = "wmbench.observers"
 
 
+class PluginIdentity:
+    """What identifies a plug-in's numbers in artifact keys, shared by observer and
+    controller specs: ``identity()`` (name, entry, kwargs, code fingerprint and, for a
+    learned one, its bound weights hash) and ``id``, its short hash. A subclass says
+    whether it is learned (``learned_part``: the model or policy it needs)."""
+
+    name: str
+    entry: str
+    kwargs: dict[str, Any]
+    version: dict[str, Any]
+    weights: str | None
+
+    @property
+    def learned_part(self) -> Any:
+        return None
+
+    def identity(self) -> dict[str, Any]:
+        """What artifact keys hash: entry, kwargs, code fingerprint, bound weights."""
+        out: dict[str, Any] = {"name": self.name, "entry": self.entry,
+                               "kwargs": self.kwargs, "version": self.version}
+        if self.learned_part is not None or self.weights is not None:
+            out["weights"] = self.weights
+        return out
+
+    @functools.cached_property
+    def id(self) -> str:
+        """Short hash of ``identity()``: tells two versions of one name apart."""
+        from wmbench.config import canonical_json
+
+        return hashlib.sha256(canonical_json(self.identity()).encode()).hexdigest()[:12]
+
+
 @dataclass(frozen=True)
-class ObserverSpec:
+class ObserverSpec(PluginIdentity):
     """How to build one observer, and what identifies its numbers in artifact keys.
 
     ``version``: the code fingerprint (see the module docstring). ``model``: for a
@@ -84,20 +116,9 @@ class ObserverSpec:
                                "init(pose0, ctx) and step(state, u_odo, z, mask)")
         return obs
 
-    def identity(self) -> dict[str, Any]:
-        """What artifact keys hash: entry, kwargs, code fingerprint, bound weights."""
-        out: dict[str, Any] = {"name": self.name, "entry": self.entry,
-                               "kwargs": self.kwargs, "version": self.version}
-        if self.model is not None or self.weights is not None:
-            out["weights"] = self.weights
-        return out
-
-    @functools.cached_property
-    def id(self) -> str:
-        """Short hash of ``identity()``: tells two versions of one observer name apart."""
-        from wmbench.config import canonical_json
-
-        return hashlib.sha256(canonical_json(self.identity()).encode()).hexdigest()[:12]
+    @property
+    def learned_part(self) -> Any:
+        return self.model
 
     def with_weights(self, weights: str) -> ObserverSpec:
         return dataclasses.replace(self, weights=weights)

@@ -22,7 +22,7 @@ cheap passive part of these checks on every observer it uses
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -86,17 +86,6 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
     log, ctx = _log(scenario=scenario)
     B, T = log.u_odo.shape[:2]
     idx = np.arange(B)
-    results: list[CheckResult] = []
-
-    def check(name: str, fn: Callable[[], str | None]) -> bool:
-        try:
-            why = fn()
-        except KeyboardInterrupt:
-            raise
-        except BaseException as e:  # the observer raised (GeneratorExit too): the finding
-            why = f"raised {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
-        results.append(CheckResult(name, why is None, why or ""))
-        return why is None
 
     s0: dict = {}
     est: list = []
@@ -184,15 +173,34 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
     steps = [("state", state), ("shapes", shapes), ("finite", finite),
              ("no_mutation", no_mutation), ("deterministic", deterministic),
              ("batch_invariance", batch_invariance), ("fork", fork)]
-    ok, failed = True, ""
+    return run_named_checks(steps)
+
+
+GATES = ("state", "shapes", "finite")  # a failure here skips every check after it
+
+
+def run_named_checks(steps: Sequence[tuple[str, Callable[[], str | None]]]
+                     ) -> list[CheckResult]:
+    """Run checks in order: each returns None (ok) or what is wrong; one that raises fails
+    with its exception (the code under test raised: that is the finding). After a failed
+    gate (``GATES``) the rest are reported as skipped, naming the gate. Shared by the
+    observer and the controller checkers."""
+    results: list[CheckResult] = []
+    failed = ""
     for name, fn in steps:
-        if not ok:
+        if failed in GATES:
             results.append(CheckResult(name, False, f"not run: {failed} failed first",
                                        skipped=True))
             continue
-        passed = check(name, fn)
-        ok = passed or name not in ("state", "shapes", "finite")
-        failed = failed if passed else name
+        try:
+            why = fn()
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:  # GeneratorExit too
+            why = f"raised {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+        results.append(CheckResult(name, why is None, why or ""))
+        if why is not None and not failed:
+            failed = name
     return results
 
 
