@@ -63,7 +63,8 @@ def test_the_study_trains_the_policy_and_ranks_under_it(tmp_path, monkeypatch):
     rep = wm(store, "report", "--study", str(study), "--out", str(out), "-q")
     assert rep.exit_code == 0, rep.output
     md = (out / "index.md").read_text()
-    assert "Replay vs rollouts vs policy-coupled rollouts (driven by bc)" in md
+    assert ("Replay vs rollouts vs policy-coupled rollouts (closed loop: bc; policy-coupled "
+            "rollouts: bc)") in md
     section = md.split("Replay vs rollouts vs policy-coupled rollouts")[1].split("\n## ")[0]
     for m in ("replay_pos", "rollout_pos_H20_kinf", "policy_pos_H20"):
         assert m in section

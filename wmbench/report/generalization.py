@@ -20,6 +20,7 @@ from wmbench.runs.plan import MissingInputs
 from wmbench.stats.intervals import INTERVAL_LABEL
 from wmbench.study import Design
 from wmbench.study.generalization import Generalization, ScenarioContext
+from wmbench.vocabulary import CONTROLLERS
 
 
 class ScenarioData:
@@ -117,9 +118,12 @@ def build_generalization(store, g: Generalization) -> Report:
                                + "; bottom: top-1 failures.", ks.unit.cli().text(), [ks.key]))
         if g.policy_selection:  # replay vs measured vs policy-coupled rollouts
             pol = d.rank("policy")
+            # a built-in controller's policy-coupled rollouts run the plant's time-indexed
+            # law; a plug-in or learned controller's run its own (protocols.rollout)
+            law = sc.plant.policy_controller if sc.controller in CONTROLLERS else sc.controller
             sec.tables.append(Table(
                 "policy", "Replay vs rollouts vs policy-coupled rollouts "
-                f"(driven by {sc.controller})", RANK_COLS,
+                f"(closed loop: {sc.controller}; policy-coupled rollouts: {law})", RANK_COLS,
                 _rank_rows(pol, list(g.policy_selection), with_ci=True),
                 pol.unit.cli().text(), _interval_note(g.seed_bootstrap_rest), [pol.key]))
         if g.proxies is not None:
