@@ -49,3 +49,35 @@ def test_a_plug_in_without_a_law_cannot_drive_policy_rollouts(tmp_path, monkeypa
            "--k", "inf", "--mode", "policy", "--controller", "plugin_ctrl:Tracker")
     assert "has no time-indexed law" in one_error_line(r)
     assert [a for a in artifacts(store) if a.startswith("rollout/")] == []
+
+
+def test_the_installed_example_plugs_in_through_its_entry_point(tmp_path):
+    """pip-installed (its `wmbench.controllers` entry point), the example is found by its
+    short name in a fresh process; without the package that name is one error line."""
+    import os
+    import subprocess
+    import sys
+
+    site = tmp_path / "site"
+    r = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
+                        "--no-build-isolation", "--no-index", "--target", str(site),
+                        str(EXAMPLE)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.fail(f"cannot install the example plug-in: {r.stderr[-800:]}")
+    code = "from wmbench.cli import main; main()"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+
+    def cli(*args, path=None):
+        e = env | ({"PYTHONPATH": str(path)} if path else {})
+        return subprocess.run([sys.executable, "-c", code, "--store", str(tmp_path / "s"),
+                               *args], cwd=tmp_path, capture_output=True, text=True, env=e)
+
+    r = cli("closedloop", "-o", "ekf", "-c", "nominal", "--seeds", "2",
+            "--controller", "heading(gain=2.5)", "--json", path=site)
+    assert r.returncode == 0, r.stderr
+    rows = {s["metric"]: s["mean"] for s in json.loads(r.stdout)["summary"]}
+    assert 0 < rows["ct_rmse_m"] < 1.0
+    r = cli("closedloop", "-o", "ekf", "-c", "nominal", "--seeds", "2",
+            "--controller", "heading")
+    assert r.returncode == 2 and "unknown controller 'heading'" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
