@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from wmbench.config import load_conditions
-from wmbench.observers.testing import CheckResult, run_named_checks
+from wmbench.observers.testing import CheckResult, batch_state_problem, run_named_checks
 from wmbench.protocols.episode import run_episodes
 from wmbench.sim.noise import draw_world
 
@@ -74,14 +74,10 @@ def run_checks(spec, scenario: Scenario | None = None, n_runs: int = 4, n_steps:
 
     def state():
         st = unwrap(build(idx)).init(B)
-        if not isinstance(st, dict):
-            return "init(B) must return a dict of numpy arrays (the controller state)"
-        for k, v in st.items():
-            if not isinstance(v, np.ndarray) or v.ndim == 0 or v.shape[0] != B:
-                return (f"state[{k!r}] must be a numpy array with the batch axis first "
-                        f"(leading dimension {B}); got {getattr(v, 'shape', type(v).__name__)}")
-        s0.update(st)
-        return None
+        why = batch_state_problem(st, B, "init(B)", "controller", allow_empty=True)
+        if why is None:
+            s0.update(st)
+        return why
 
     def shapes():
         c = unwrap(build(idx))

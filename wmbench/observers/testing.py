@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -92,14 +92,10 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
 
     def state():
         st = obs.init(log.states[:, 0].copy(), ctx)
-        if not isinstance(st, dict) or not st:
-            return "init must return a non-empty dict of numpy arrays (the observer state)"
-        for k, v in st.items():
-            if not isinstance(v, np.ndarray) or v.ndim == 0 or v.shape[0] != B:
-                return (f"state[{k!r}] must be a numpy array with the batch axis first "
-                        f"(leading dimension {B}); got {getattr(v, 'shape', type(v).__name__)}")
-        s0.update(st)
-        return None
+        why = batch_state_problem(st, B, "init", "observer", allow_empty=False)
+        if why is None:
+            s0.update(st)
+        return why
 
     def shapes():
         out = obs.step(dict(s0), log.u_odo[:, 0], log.z[:, 0], log.mask[:, 0])
@@ -177,6 +173,20 @@ def run_checks(obs: Observer, atol: float = 1e-9, scenario: Scenario | None = No
 
 
 GATES = ("state", "shapes", "finite")  # a failure here skips every check after it
+
+
+def batch_state_problem(st: Any, B: int, call: str, owner: str, allow_empty: bool
+                        ) -> str | None:
+    """What is wrong with a state ``call`` returned (a dict of numpy arrays, each with the
+    batch axis first), or None. Shared by the observer and the controller checks."""
+    if not isinstance(st, dict) or not (st or allow_empty):
+        kind = "a dict" if allow_empty else "a non-empty dict"
+        return f"{call} must return {kind} of numpy arrays (the {owner} state)"
+    for k, v in st.items():
+        if not isinstance(v, np.ndarray) or v.ndim == 0 or v.shape[0] != B:
+            return (f"state[{k!r}] must be a numpy array with the batch axis first "
+                    f"(leading dimension {B}); got {getattr(v, 'shape', type(v).__name__)}")
+    return None
 
 
 def run_named_checks(steps: Sequence[tuple[str, Callable[[], str | None]]]
